@@ -1,0 +1,63 @@
+# Jupyter Book 1.x configuration (https://jupyterbook.org/en/stable/customize/config.html)
+title: "navlit: Towards Better Navigation, executable"
+author: "the navlit authors, after Vikas Dhiman's PhD thesis (University of Michigan, 2019)"
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+exclude_patterns:
+  - ".*"
+  - "**/.*"
+  - "_build"
+  - "navlit"
+  - "tests"
+  - "README.md"
+  - "**/.ipynb_checkpoints"
+  - "book/results"
+
+execute:
+  # Every build runs every notebook (NAVLIT_QUICK decides the sizes), so pages never show
+  # outputs from another mode. Errors fail the build.
+  execute_notebooks: force
+  allow_errors: false
+  timeout: 3600
+  exclude_patterns: []
+
+parse:
+  myst_enable_extensions:
+    - amsmath
+    - dollarmath
+    - colon_fence
+    - deflist
+    - html_image
+    - substitution
+
+bibtex_bibfiles:
+  - book/references.bib
+
+html:
+  use_issues_button: false
+  use_repository_button: false
+  home_page_in_navbar: true
+
+launch_buttons:
+  notebook_interface: classic
+  binderhub_url: ""
+  colab_url: ""
+  thebe: false
+
+latex:
+  latex_documents:
+    targetname: navlit.tex
+
+sphinx:
+  config:
+    numfig: true
+    numfig_secnum_depth: 1
+    math_numfig: true
+    bibtex_reference_style: author_year
+    bibtex_default_style: plain
+    nb_execution_raise_on_error: true
+    nb_execution_show_tb: true
+    nb_merge_streams: true
+    html_show_sourcelink: false
+    suppress_warnings: []

@@ -1,0 +1,352 @@
+"""Every external file navlit reads: a pooch registry (URL + sha256) and the parsers.
+
+The cache directory is ``$NAVLIT_DATA_DIR`` when set (tests and CI point it at
+``../shared/data``), else the OS cache dir. Layout inside the cache: ``stage/…``, ``carmen/…``,
+``dmlab_mazes/…``. Files already in the cache with the right sha256 are used as they are;
+a wrong hash is an error (never silently replaced), a missing file is downloaded once.
+
+Loaders return plain arrays in small dataclasses:
+
+* :func:`stage_world` → :class:`OccupancyGrid` (Chapter 2 simulated worlds);
+* :func:`carmen_log`  → :class:`LaserLog` (Chapter 2 real data, known poses);
+* :func:`dmlab_maze`  → :class:`MazeLayout` (Chapter 5 planning maps).
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "REGISTRY", "URLS", "OccupancyGrid", "LaserLog", "MazeLayout", "DatasetError",
+    "data_dir", "fetch", "stage_world", "carmen_log", "dmlab_maze", "STAGE_WORLDS", "CARMEN_LOGS",
+]
+
+_STAGE = "https://raw.githubusercontent.com/rtv/Stage/281ed731ed56b23d0879a2c765d4a20824a6d58a/worlds/bitmaps/"
+_CARMEN = "https://raw.githubusercontent.com/acschaefer/ple/cfcb5a7f12a793b616357381a688cfcc26eed347/data/carmen/"
+_DMLAB = ("https://raw.githubusercontent.com/umrobotslang/lab/b118e72f2b3c413b105ba9a34a3883b0936a9ac8/"
+          "assets/entityLayers/09x09/planning/entityLayers/")
+
+#: cache-relative path -> sha256
+REGISTRY: dict[str, str] = {
+    "stage/cave.png": "ebe0bd0973e25e40299d3877483574815c1cc4c82e96eadfbb9ef6994aaa7f3f",
+    "stage/hospital_section.png": "1ea2abd40f0d639500f2f5cfab7a07e2bdc716c60859d3e87e77988efe561a84",
+    "stage/hospital.png": "6c7d4a88bebc9a887aeec719ea68475c836e983a5d3d9e290074522847c52cca",
+    "carmen/intel.log.gz": "71bef16e9926506cf7417995ef35ace09dbd5de067fd042a3aab85188b5480dc",
+    "carmen/freiburg-079.log.gz": "0631d30baf4b9d1d209af47da9096e876e1b4cb3d5a2d68ef9c39c5a2360a466",
+    "dmlab_mazes/09x09/planning/0001.entityLayer": "abe9e5591125c8a7a37a0e52066b307c19d6e6e072e7d19da8bfc721669bb878",
+    "dmlab_mazes/09x09/planning/0001.variationsLayer": "7fcbe0464a5eb0408fe4738aceb548429147ce5e9d61c2c5a661e1dbac45feb5",
+    "dmlab_mazes/09x09/planning/0002.entityLayer": "010c998b6f4d16400c962b72c0640a62309cef2e945c840ea1649babfbfde1a6",
+    "dmlab_mazes/09x09/planning/0002.variationsLayer": "28998c77632c12d439f9b372129b96475445d6cde17ff2e34693381dafddabd9",
+    "dmlab_mazes/09x09/planning/0003.entityLayer": "b53f1d83d17f9327877cc99803c895f1c2432f5b42c2481146d0984ec813db91",
+    "dmlab_mazes/09x09/planning/0003.variationsLayer": "28998c77632c12d439f9b372129b96475445d6cde17ff2e34693381dafddabd9",
+    "dmlab_mazes/09x09/planning/0004.entityLayer": "bf7f65e2b2054204d934b5311fadb463dcf04f91df462cb0a38b07d99574a69f",
+    "dmlab_mazes/09x09/planning/0004.variationsLayer": "7fcbe0464a5eb0408fe4738aceb548429147ce5e9d61c2c5a661e1dbac45feb5",
+    "dmlab_mazes/09x09/planning/0005.entityLayer": "62089a1ca73ce301532ec9d914c3eae530d9de56ac88054df37f7bb395ec1997",
+    "dmlab_mazes/09x09/planning/0005.variationsLayer": "7fcbe0464a5eb0408fe4738aceb548429147ce5e9d61c2c5a661e1dbac45feb5",
+    "dmlab_mazes/09x09/planning/0006.entityLayer": "9b425ddcec229fa10ed56066f3fa11ed5baf1c2616961b20ba14616c251fdcae",
+    "dmlab_mazes/09x09/planning/0006.variationsLayer": "b1c9162cb85a3cc2a60e8cb136a0feaffca1ca9f3be95e67d340e632bbfa64ab",
+    "dmlab_mazes/09x09/planning/0007.entityLayer": "7355dd490f44fdc638fde5a7d06e2b039a642a229ca3432490a6004c0f4d1766",
+    "dmlab_mazes/09x09/planning/0007.variationsLayer": "b1c9162cb85a3cc2a60e8cb136a0feaffca1ca9f3be95e67d340e632bbfa64ab",
+    "dmlab_mazes/09x09/planning/0008.entityLayer": "14e9ea33e0dddb6a3c0e1480b59a3287a3ddb0c0519dd88a3cf40c9b35662b7c",
+    "dmlab_mazes/09x09/planning/0008.variationsLayer": "b1c9162cb85a3cc2a60e8cb136a0feaffca1ca9f3be95e67d340e632bbfa64ab",
+    "dmlab_mazes/09x09/planning/0009.entityLayer": "9b03c797b168e29e686c6d40ae26532fa7cb632422ed014d58a8f54cc8bab699",
+    "dmlab_mazes/09x09/planning/0009.variationsLayer": "b1c9162cb85a3cc2a60e8cb136a0feaffca1ca9f3be95e67d340e632bbfa64ab",
+    "dmlab_mazes/09x09/planning/0010.entityLayer": "e61066165f9d05f7b27c09c9f34a6c049f8e5354ee3debe11aa6b2eae21965bd",
+    "dmlab_mazes/09x09/planning/0010.variationsLayer": "6d9f6a473b5820a55e7843815b9465fa3d76e9b2e2da1cdea8934d41884a6eff",
+}
+
+
+def _url(key: str) -> str:
+    folder, _, name = key.partition("/")
+    if folder == "stage":
+        return _STAGE + name
+    if folder == "carmen":  # the upstream files carry a "-corrected" suffix
+        return _CARMEN + name.replace(".log.gz", "-corrected.log.gz")
+    return _DMLAB + Path(name).name
+
+
+#: cache-relative path -> public URL
+URLS: dict[str, str] = {key: _url(key) for key in REGISTRY}
+
+#: Stage worlds: name -> (bitmap, world width m, world height m) as in the thesis' original code.
+STAGE_WORLDS: dict[str, tuple[str, float, float]] = {
+    "cave": ("stage/cave.png", 16.0, 16.0),
+    "hospital_section": ("stage/hospital_section.png", 45.25, 18.45),
+    # not used by the thesis; same pixel scale as hospital_section (24 px per metre)
+    "hospital": ("stage/hospital.png", 3117 / 24, 1189 / 24),
+}
+
+#: CARMEN logs available through :func:`carmen_log`.
+CARMEN_LOGS: dict[str, str] = {
+    "intel": "carmen/intel.log.gz",
+    "freiburg-079": "carmen/freiburg-079.log.gz",
+}
+
+
+class DatasetError(RuntimeError):
+    """A data file is missing, cannot be downloaded, or fails its sha256 check."""
+
+
+def data_dir() -> Path:
+    """The cache directory: ``$NAVLIT_DATA_DIR`` or the OS cache dir (``pooch.os_cache``)."""
+    env = os.environ.get("NAVLIT_DATA_DIR")
+    if env:
+        return Path(env).expanduser().resolve()
+    import pooch
+
+    return Path(pooch.os_cache("navlit"))
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def fetch(key: str) -> Path:
+    """Local path of registry file ``key``, downloading it (once) when it is not cached.
+
+    Raises :class:`KeyError` for names not in :data:`REGISTRY` and :class:`DatasetError` when
+    the cached copy has the wrong sha256 or the download fails.
+    """
+    if key not in REGISTRY:
+        raise KeyError(f"{key!r} is not a navlit data file; known files: {', '.join(sorted(REGISTRY))}")
+    root = data_dir()
+    path = root / key
+    if path.exists():
+        digest = _sha256(path)
+        if digest != REGISTRY[key]:
+            raise DatasetError(
+                f"{path} has sha256 {digest}, expected {REGISTRY[key]}. The file is corrupt or a "
+                f"different version: delete it (navlit downloads it again from {URLS[key]}) or point "
+                f"NAVLIT_DATA_DIR at a folder holding the right copy."
+            )
+        return path
+    import pooch
+
+    try:
+        fetched = pooch.retrieve(URLS[key], known_hash=f"sha256:{REGISTRY[key]}",
+                                 fname=path.name, path=path.parent, progressbar=False)
+    except Exception as exc:  # network errors, permission errors, hash mismatch of the download
+        raise DatasetError(
+            f"{key} is not in the data cache {root} and could not be downloaded from {URLS[key]} "
+            f"({type(exc).__name__}: {exc}). Set NAVLIT_DATA_DIR to a folder that holds {key} "
+            f"(e.g. ../shared/data) or connect to the internet."
+        ) from exc
+    return Path(fetched)
+
+
+# --------------------------------------------------------------------------- Stage worlds
+@dataclass(frozen=True)
+class OccupancyGrid:
+    """A 2D occupancy grid. ``occupied[i, j]`` is the cell whose lower-left corner is
+    ``origin + resolution * (j, i)``: row index ``i`` grows with y (upwards), column ``j`` with x."""
+
+    occupied: np.ndarray  # bool (rows, cols)
+    resolution: float  # metres per cell
+    origin: tuple[float, float] = (0.0, 0.0)  # world (x, y) of cell (0, 0)'s lower-left corner
+    name: str = ""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.occupied.shape
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """(width, height) in metres."""
+        return self.occupied.shape[1] * self.resolution, self.occupied.shape[0] * self.resolution
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x0, x1, y0, y1) for ``plt.imshow(..., origin="lower", extent=grid.extent)``."""
+        w, h = self.size_m
+        return self.origin[0], self.origin[0] + w, self.origin[1], self.origin[1] + h
+
+    def world_to_cell(self, xy) -> np.ndarray:
+        """Integer (i, j) cell indices of world points ``xy`` (..., 2)."""
+        xy = np.asarray(xy, dtype=float)
+        j = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        i = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return np.stack([i, j], axis=-1)
+
+    def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """World x (cols,) and y (rows,) of the cell centres."""
+        r = self.resolution
+        return (self.origin[0] + r * (np.arange(self.shape[1]) + 0.5),
+                self.origin[1] + r * (np.arange(self.shape[0]) + 0.5))
+
+
+def _read_gray(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise DatasetError(f"could not decode image {path}")
+    return img
+
+
+def stage_world(name: str, resolution: float | None = None) -> OccupancyGrid:
+    """A Stage bitmap world as an occupancy grid, scaled to the world size of the thesis' code.
+
+    ``name`` is ``"cave"`` (16 × 16 m), ``"hospital_section"`` (45.25 × 18.45 m) or ``"hospital"``.
+    Black pixels (gray < 128) are obstacles. With ``resolution`` (metres per cell, e.g. the
+    thesis' 0.18) the bitmap is resampled: a cell is occupied when any pixel it covers is.
+    Stage centres a bitmap on its pose, so the world's origin is at minus half its size.
+    """
+    if name not in STAGE_WORLDS:
+        raise ValueError(f"unknown Stage world {name!r}; choose one of {sorted(STAGE_WORLDS)}")
+    key, width, height = STAGE_WORLDS[name]
+    img = _read_gray(fetch(key))
+    occ = np.flipud(img < 128)  # image row 0 is the top; grid row 0 is the bottom
+    rows, cols = occ.shape
+    native = width / cols
+    if resolution is None:
+        res = native
+    else:
+        if not np.isfinite(resolution) or resolution <= 0:
+            raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
+        res = float(resolution)
+        ncols, nrows = int(np.ceil(width / res - 1e-9)), int(np.ceil(height / res - 1e-9))
+        # pixel -> cell index, then "any pixel occupied" by scatter-max
+        pj = np.minimum((np.arange(cols) + 0.5) * (width / cols) // res, ncols - 1).astype(np.int64)
+        pi = np.minimum((np.arange(rows) + 0.5) * (height / rows) // res, nrows - 1).astype(np.int64)
+        grid = np.zeros((nrows, ncols), dtype=bool)
+        ii, jj = np.nonzero(occ)
+        grid[pi[ii], pj[jj]] = True
+        occ = grid
+    return OccupancyGrid(occupied=occ, resolution=res, origin=(-width / 2, -height / 2), name=name)
+
+
+# --------------------------------------------------------------------------- CARMEN logs
+@dataclass(frozen=True)
+class LaserLog:
+    """A planar laser log with known (SLAM-corrected) poses.
+
+    ``poses[k] = (x, y, theta)`` is the laser pose of scan ``k`` in metres / radians;
+    ``ranges[k, b]`` the range of beam ``b`` at bearing ``angles[b]`` relative to theta.
+    Readings ``>= max_range`` are no-return (max-range) readings.
+    """
+
+    poses: np.ndarray  # (N, 3)
+    ranges: np.ndarray  # (N, B)
+    angles: np.ndarray  # (B,)
+    max_range: float
+    timestamps: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,)
+    name: str = ""
+
+    @property
+    def n_rays(self) -> int:
+        return int(self.ranges.size)
+
+
+def _carmen_angles(n: int) -> np.ndarray:
+    # CARMEN's guess for old FLASER messages: 181/361 beams cover 180° inclusive; 180/360 beams
+    # start at -90° with a 1° / 0.5° step (the last beam is at +89° / +89.5°).
+    if n in (181, 361):
+        return np.linspace(-np.pi / 2, np.pi / 2, n)
+    return -np.pi / 2 + np.pi * np.arange(n) / n
+
+
+def carmen_log(name: str, max_range: float = 50.0) -> LaserLog:
+    """Parse the ``FLASER`` lines of a CARMEN log (``"intel"`` or ``"freiburg-079"``).
+
+    ``FLASER n r1 … rn x y theta odom_x odom_y odom_theta timestamp host logger_timestamp``;
+    ``x y theta`` is the corrected laser pose (theta wrapped to [-pi, pi]). The SICK scanners report a no-return as ~81.9 m;
+    readings at or beyond ``max_range`` (default 50 m, the logs' ``localize_max_range``) are
+    max-range readings.
+    """
+    if name not in CARMEN_LOGS:
+        raise ValueError(f"unknown CARMEN log {name!r}; choose one of {sorted(CARMEN_LOGS)}")
+    path = fetch(CARMEN_LOGS[name])
+    rows = []
+    with gzip.open(path, "rt") as f:
+        for line in f:
+            if line.startswith("FLASER"):
+                rows.append(line.split())
+    if not rows:
+        raise DatasetError(f"{path} holds no FLASER lines")
+    n = int(rows[0][1])
+    if any(int(r[1]) != n for r in rows):
+        raise DatasetError(f"{path}: FLASER lines with different beam counts")
+    num = np.array([r[2:2 + n + 7] for r in rows], dtype=float)
+    ranges = num[:, :n]
+    poses = num[:, n:n + 3].copy()
+    poses[:, 2] = np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2]))  # some headings exceed pi
+    stamps = num[:, n + 6]
+    return LaserLog(poses=poses, ranges=ranges, angles=_carmen_angles(n), max_range=float(max_range),
+                    timestamps=stamps, name=name)
+
+
+# --------------------------------------------------------------------------- DMLab mazes
+@dataclass(frozen=True)
+class MazeLayout:
+    """A DeepMind Lab text maze. ``walls[i, j]`` is True for ``*``; row 0 is the file's first line.
+
+    ``goals``, ``spawns``, ``apples`` are (k, 2) integer (row, col) arrays; ``variations`` holds
+    the variations layer's letters (``" "`` where it has none), same shape as ``walls``.
+    """
+
+    walls: np.ndarray
+    goals: np.ndarray
+    spawns: np.ndarray
+    apples: np.ndarray
+    variations: np.ndarray
+    name: str = ""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.walls.shape
+
+
+def _char_grid(text: str) -> np.ndarray:
+    lines = [ln.rstrip("\r") for ln in text.rstrip("\n").split("\n")]
+    width = max((len(ln) for ln in lines), default=0)
+    return np.array([list(ln.ljust(width)) for ln in lines], dtype="<U1").reshape(len(lines), width)
+
+
+def dmlab_maze(path: str | os.PathLike) -> MazeLayout:
+    """Read a DeepMind Lab ``.entityLayer`` (and its ``.variationsLayer`` when present).
+
+    ``path`` is a file path, or a registry name such as ``"09x09/planning/0001"`` (fetched
+    through the cache). ``*`` wall, ``A`` open cell (apple allowed), ``G`` goal, ``P`` spawn,
+    anything else open floor.
+    """
+    text_path = Path(path)
+    key = f"dmlab_mazes/{path}.entityLayer"
+    if key in REGISTRY:
+        entity = fetch(key)
+        var_key = f"dmlab_mazes/{path}.variationsLayer"
+        variations = fetch(var_key) if var_key in REGISTRY else None
+        name = str(path)
+    else:
+        entity = text_path if text_path.suffix == ".entityLayer" else text_path.with_suffix(".entityLayer")
+        if not entity.exists():
+            names = sorted(k[len("dmlab_mazes/"):-len(".entityLayer")] for k in REGISTRY
+                           if k.endswith(".entityLayer"))
+            raise FileNotFoundError(f"no maze file {entity}; give a path to a .entityLayer or one of {names}")
+        variations = entity.with_suffix(".variationsLayer")
+        variations = variations if variations.exists() else None
+        name = entity.stem
+    chars = _char_grid(Path(entity).read_text())
+    if chars.size == 0:
+        raise DatasetError(f"{entity} is empty")
+    var = np.full(chars.shape, " ", dtype="<U1")
+    if variations is not None:
+        vchars = _char_grid(Path(variations).read_text())
+        h, w = min(vchars.shape[0], chars.shape[0]), min(vchars.shape[1], chars.shape[1])
+        var[:h, :w] = vchars[:h, :w]
+        var[var == "."] = " "
+
+    def where(c):
+        return np.argwhere(chars == c).astype(np.int64).reshape(-1, 2)
+
+    return MazeLayout(walls=chars == "*", goals=where("G"), spawns=where("P"), apples=where("A"),
+                      variations=var, name=name)

@@ -1,0 +1,48 @@
+"""The command-line entry points answer --help and run."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from navlit.experiments import intro as gridnav, read_result, write_result, provenance
+
+
+@pytest.mark.parametrize("mod", ["navlit.experiments", "navlit.bench"])
+def test_help(mod):
+    out = subprocess.run([sys.executable, "-m", mod, "--help"], capture_output=True, text=True, check=True)
+    assert "usage" in out.stdout
+
+
+def test_bench_json():
+    out = subprocess.run([sys.executable, "-m", "navlit.bench", "intro", "--quick", "--json"],
+                         capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    assert data["filter_cell_updates_per_s"] > 0 and "provenance" in data
+
+
+def test_experiment_writes_result_with_provenance(tmp_path):
+    subprocess.run([sys.executable, "-m", "navlit.experiments", "intro", "--episodes", "1", "--out", str(tmp_path)],
+                   capture_output=True, text=True, check=True)
+    data = json.loads((tmp_path / "gridnav.json").read_text())
+    prov = json.loads((tmp_path / "gridnav.json.provenance.json").read_text())
+    assert len(data["settings"]) == len(gridnav.SIGMAS) * len(gridnav.MAP_STEPS)
+    assert prov["command"].endswith("--out " + str(tmp_path)) and prov["wall_time_s"] > 0
+
+
+def test_evaluate_is_deterministic():
+    a = gridnav.evaluate(2, sigmas=(1.0,), map_steps=(100,), progress=False)
+    b = gridnav.evaluate(2, sigmas=(1.0,), map_steps=(100,), progress=False)
+    assert a == b
+    with pytest.raises(ValueError, match="n_episodes"):
+        gridnav.evaluate(0)
+
+
+def test_write_result_requires_provenance(tmp_path):
+    with pytest.raises(ValueError, match="provenance lacks"):
+        write_result(tmp_path / "x.json", {}, {"command": "x"})
+    p = write_result(tmp_path / "x.json", {"a": 1}, provenance(wall_time_s=1.0, seeds=[0]))
+    assert p.exists()
+    with pytest.raises(FileNotFoundError, match="navlit.experiments"):
+        read_result("nochapter", "none.json")
