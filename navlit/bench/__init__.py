@@ -7,14 +7,14 @@ library measured in the same process). Speed is measured here, never in unit tes
 
 from __future__ import annotations
 
+import pkgutil
 import time
 
 __all__ = ["BENCHMARKS", "timeit", "format_table"]
 
-#: name -> module (relative to this package)
-BENCHMARKS: dict[str, str] = {
-    "intro": ".intro",
-}
+#: name -> module (relative to this package); every public module here is a benchmark
+BENCHMARKS: dict[str, str] = {m.name: "." + m.name for m in pkgutil.iter_modules(__path__)
+                              if not m.name.startswith("_")}
 
 
 def timeit(fn, *, min_time: float = 0.2, repeat: int = 3) -> float:

@@ -3,14 +3,15 @@
 ``python -m navlit.experiments <name> [--full] [--out DIR] [--seed N]`` runs one. Each result
 file is written by :func:`write_result`, which adds a JSON sidecar ``<file>.provenance.json``:
 command line, git commit, date, wall time, CPU, navlit version, seeds. Notebooks read only
-files that exist (a test checks it). Experiments are modules in this package with a
-``run(args) -> None`` function and an ``add_arguments(parser)`` hook.
+files that exist (a test checks it). Every module in this package that defines
+``add_arguments(parser)`` and ``run(args)`` is an experiment named after the module.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import pkgutil
 import os
 import platform
 import subprocess
@@ -25,9 +26,8 @@ __all__ = ["EXPERIMENTS", "write_result", "read_result", "provenance", "SIDECAR_
            "REQUIRED_PROVENANCE"]
 
 #: name -> module (relative to this package) holding ``add_arguments`` and ``run``
-EXPERIMENTS: dict[str, str] = {
-    "intro": ".intro",
-}
+EXPERIMENTS: dict[str, str] = {m.name: "." + m.name for m in pkgutil.iter_modules(__path__)
+                               if not m.name.startswith("_")}
 
 SIDECAR_SUFFIX = ".provenance.json"
 REQUIRED_PROVENANCE = ("command", "git_commit", "date", "wall_time_s", "machine", "navlit_version", "seeds")
