@@ -66,7 +66,8 @@ def provenance(*, wall_time_s: float, seeds, command: list[str] | None = None, *
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "wall_time_s": round(float(wall_time_s), 3),
         "machine": {"cpu": _cpu_name(), "cores": os.cpu_count(), "platform": platform.platform(),
-                    "python": platform.python_version()},
+                    "python": platform.python_version(),
+                    "load_avg_1m": round(os.getloadavg()[0], 2)},  # other work on the machine
         "navlit_version": __version__,
         "seeds": list(np.atleast_1d(seeds).tolist()),
         **extra,
