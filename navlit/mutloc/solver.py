@@ -1,0 +1,627 @@
+"""The mutual-localization solver, §3.3: ranges from the octic (3.17), root filter (3.25),
+absolute orientation (3.18–3.23), choice by reprojection error (3.7).
+
+Markers on robot q are known in {q} (``pts_q``) and seen by camera p at pixels ``uv_p``; markers
+on robot p are known in {p} (``pts_p``) and seen by camera q at ``uv_q``. Every marker has one
+unknown range (its distance from the camera that sees it). Any three markers give three distance
+equations (3.12); by which robot carries them a triple is a
+
+* ``21`` triple — two markers on one robot, one on the other (the thesis' case; 1-2 is the same
+  template with the robots swapped), or a
+* ``30`` triple — three markers on one robot: classic P3P (the thesis' 0-3).
+
+For each triple the generated octic (:mod:`navlit.mutloc._octic`) is solved for its real roots
+in the range allowed by eq (3.25); γ₂ and γ₃ come from the two quadratics that contain γ₁ (both
+have leading coefficient ±1, so nothing is divided by a quantity that vanishes for markers side
+by side), the pair that satisfies the third equation is kept, two Newton steps on all three
+equations polish the ranges, and Arun's method gives ``R, t``. Every candidate is scored by
+eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
+compete and the fourth marker picks the root. With eight or more markers
+:func:`solve_essential` uses the essential-matrix form (3.30) instead (§3.3.6).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from . import _octic
+from .geometry import bearings, check_intrinsics
+from .orientation import _arun
+from .roots import _real_roots, _root_bound
+
+__all__ = ["Candidate", "BatchSolution", "NoValidRootError", "solve", "solve_batch", "solve_essential",
+           "refine", "reprojection_error", "triples", "split_name"]
+
+T21, T30 = 0, 1
+MAX_ROOTS = 8
+
+
+class NoValidRootError(RuntimeError):
+    """The polynomial system has no real root that passes the root filter (eq 3.25) and puts
+    every marker in front of the camera that sees it."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One solution: ``q = R p + t`` (eq 3.3) and its eq (3.7) error (sum of squared pixels)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    error: float
+
+
+@dataclass(frozen=True)
+class BatchSolution:
+    """Candidates of N problems, sorted by eq (3.7) error; slot ``k >= count[i]`` is padding
+    (``error`` = inf, ``R``, ``t`` = NaN)."""
+
+    R: np.ndarray       # (N, M, 3, 3)
+    t: np.ndarray       # (N, M, 3)
+    error: np.ndarray   # (N, M)
+    count: np.ndarray   # (N,) number of valid candidates
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.count > 0
+
+    @property
+    def best_R(self) -> np.ndarray:
+        return self.R[:, 0]
+
+    @property
+    def best_t(self) -> np.ndarray:
+        return self.t[:, 0]
+
+
+def split_name(n_q: int, n_p: int) -> str:
+    """The thesis' split label ``"<n_q>-<n_p>"`` (markers on q - markers on p)."""
+    return f"{n_q}-{n_p}"
+
+
+def triples(n_q: int, n_p: int, max_triples: int | None = None) -> np.ndarray:
+    """Every three-marker subset as rows ``(template, i, j, l)`` over markers numbered q's first
+    (0 … n_q−1) then p's. For ``21`` rows, i and j share a robot and l is on the other."""
+    rows = []
+    for tri in itertools.combinations(range(n_q + n_p), 3):
+        on_q = [m < n_q for m in tri]
+        if all(on_q) or not any(on_q):
+            rows.append((T30, *tri))
+        else:
+            lone = [m for m, s in zip(tri, on_q) if on_q.count(s) == 1][0]
+            pair = [m for m in tri if m != lone]
+            rows.append((T21, pair[0], pair[1], lone))
+    out = np.array(rows, dtype=np.int64).reshape(-1, 4)
+    return out[:max_triples] if max_triples else out
+
+
+# ----------------------------------------------------------------------------------------------
+# compiled kernels
+
+
+@numba.njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@numba.njit(cache=True)
+def _pair(same, km, bm, kn, bn, e):
+    """Coefficients of the distance equation of markers m, n (eq 3.12) in their ranges
+    (x_m, x_n): e = (a, b, c, d, f, g) for a x_m² + b x_n² + c x_m x_n + d x_m + f x_n + g = 0."""
+    if same:   # ‖x_m b_m − x_n b_n‖² = ‖k_m − k_n‖²  (3.12a)
+        e[0] = 1.0
+        e[1] = 1.0
+        e[2] = -2.0 * _dot(bm, bn)
+        e[3] = 0.0
+        e[4] = 0.0
+        dx, dy, dz = km[0] - kn[0], km[1] - kn[1], km[2] - kn[2]
+        e[5] = -(dx * dx + dy * dy + dz * dz)
+    else:      # ‖x_m b_m − k_n‖² = ‖k_m − x_n b_n‖²  (3.12b, c)
+        e[0] = 1.0
+        e[1] = -1.0
+        e[2] = 0.0
+        e[3] = -2.0 * _dot(bm, kn)
+        e[4] = 2.0 * _dot(km, bn)
+        e[5] = _dot(kn, kn) - _dot(km, km)
+
+
+@numba.njit(cache=True, inline="always")
+def _ev(e, x, y):
+    return e[0] * x * x + e[1] * y * y + e[2] * x * y + e[3] * x + e[4] * y + e[5]
+
+
+@numba.njit(cache=True)
+def _quad_roots(a, b, c, out):
+    """Real roots of a x² + b x + c (a = ±1 here); a slightly negative discriminant counts as 0."""
+    disc = b * b - 4.0 * a * c
+    scale = b * b + 4.0 * abs(a * c)
+    if disc < 0.0:
+        if disc < -1e-10 * scale:
+            return 0
+        disc = 0.0
+    sq = np.sqrt(disc)
+    qq = -0.5 * (b + (sq if b >= 0 else -sq))
+    if qq == 0.0:
+        out[0] = 0.0
+        return 1
+    out[0] = qq / a
+    out[1] = c / qq
+    return 2
+
+
+@numba.njit(cache=True)
+def _solve3(e12, e23, e13, x):
+    """Newton steps on the three equations for the ranges x (in place); returns max |residual|."""
+    for _ in range(3):
+        f0 = _ev(e12, x[0], x[1])
+        f1 = _ev(e23, x[1], x[2])
+        f2 = _ev(e13, x[0], x[2])
+        # Jacobian rows: d/dx0, d/dx1, d/dx2
+        j00 = 2 * e12[0] * x[0] + e12[2] * x[1] + e12[3]
+        j01 = 2 * e12[1] * x[1] + e12[2] * x[0] + e12[4]
+        j11 = 2 * e23[0] * x[1] + e23[2] * x[2] + e23[3]
+        j12 = 2 * e23[1] * x[2] + e23[2] * x[1] + e23[4]
+        j20 = 2 * e13[0] * x[0] + e13[2] * x[2] + e13[3]
+        j22 = 2 * e13[1] * x[2] + e13[2] * x[0] + e13[4]
+        # J = [[j00, j01, 0], [0, j11, j12], [j20, 0, j22]]
+        det = j00 * (j11 * j22) - j01 * (-j12 * j20)
+        if det == 0.0 or not np.isfinite(det):
+            break
+        d0 = (f0 * (j11 * j22) - j01 * (f1 * j22 - j12 * f2)) / det
+        d1 = (j00 * (f1 * j22 - j12 * f2) - f0 * (-j12 * j20)) / det
+        d2 = (j00 * j11 * f2 + j01 * f1 * j20 - f0 * j11 * j20) / det
+        x[0] -= d0
+        x[1] -= d1
+        x[2] -= d2
+        if abs(d0) + abs(d1) + abs(d2) <= 1e-15 * (abs(x[0]) + abs(x[1]) + abs(x[2])):
+            break
+    r = max(abs(_ev(e12, x[0], x[1])), abs(_ev(e23, x[1], x[2])))
+    return max(r, abs(_ev(e13, x[0], x[2])))
+
+
+@numba.njit(cache=True)
+def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out):
+    """Ranges (x_i, x_j, x_l) solving the triple's equations; returns how many (≤ 8)."""
+    e12 = np.empty(6)
+    e23 = np.empty(6)
+    e13 = np.empty(6)
+    coef = np.empty(9)
+    if tmpl == 0:  # 21: i, j on one robot, l on the other
+        _pair(True, ki, bi, kj, bj, e12)
+        _pair(False, kj, bj, kl, bl, e23)
+        _pair(False, ki, bi, kl, bl, e13)
+        dij = ki - kj
+        wij = bi - bj
+        c = _octic.octic_21(_dot(wij, wij), _dot(dij, dij), _dot(bj, kl), _dot(kj, bl), _dot(kl, kl),
+                            _dot(kj, kj), _dot(bi, kl), _dot(ki, bl), _dot(ki, ki))
+        lb_ij = np.sqrt(_dot(kl, kl)) if use_filter else 0.0            # eq (3.25)
+        lb_l = np.sqrt(max(_dot(ki, ki), _dot(kj, kj))) if use_filter else 0.0
+    else:          # 30: P3P
+        _pair(True, ki, bi, kj, bj, e12)
+        _pair(True, kj, bj, kl, bl, e23)
+        _pair(True, ki, bi, kl, bl, e13)
+        dij = ki - kj
+        djl = kj - kl
+        dil = ki - kl
+        wij = bi - bj
+        wjl = bj - bl
+        wil = bi - bl
+        c = _octic.octic_30(_dot(wij, wij), _dot(wjl, wjl), _dot(wil, wil), _dot(dij, dij), _dot(djl, djl),
+                            _dot(dil, dil))
+        lb_ij = 0.0
+        lb_l = 0.0
+    for k in range(9):
+        coef[k] = c[k]
+    # scale-free tolerances: the problem's length scale
+    L = np.sqrt(max(abs(e12[5]), abs(e23[5]), abs(e13[5]), 1e-300))
+    hi = _root_bound(coef) * (1.0 + 1e-9) + 1e-300
+    lo = max(lb_ij, 1e-12 * L)
+    roots = np.empty(9)
+    nr = _real_roots(coef, lo, hi, roots)
+    q2 = np.empty(2)
+    q3 = np.empty(2)
+    x = np.empty(3)
+    n = 0
+    for r in range(nr):
+        x1 = roots[r]
+        # γ₂ from the equation linking it to γ₁, γ₃ from the one linking γ₃ to γ₁
+        n2 = _quad_roots(e12[1], e12[2] * x1 + e12[4], e12[0] * x1 * x1 + e12[3] * x1 + e12[5], q2)
+        n3 = _quad_roots(e13[1], e13[2] * x1 + e13[4], e13[0] * x1 * x1 + e13[3] * x1 + e13[5], q3)
+        best = np.inf
+        b2 = 0.0
+        b3 = 0.0
+        for a in range(n2):
+            for b in range(n3):
+                if q2[a] <= 0.0 or q3[b] <= 0.0:
+                    continue
+                res = abs(_ev(e23, q2[a], q3[b]))
+                if res < best:
+                    best, b2, b3 = res, q2[a], q3[b]
+        if best == np.inf:
+            continue
+        x[0], x[1], x[2] = x1, b2, b3
+        res = _solve3(e12, e23, e13, x)
+        if not (res <= 1e-6 * L * L):
+            continue
+        if x[0] < lb_ij * (1 - 1e-9) or x[1] < lb_ij * (1 - 1e-9) or x[2] < lb_l * (1 - 1e-9):
+            continue
+        if x[0] <= 0 or x[1] <= 0 or x[2] <= 0:
+            continue
+        dup = False
+        for m in range(n):
+            if abs(out[m, 0] - x[0]) + abs(out[m, 1] - x[1]) + abs(out[m, 2] - x[2]) <= 1e-10 * L:
+                dup = True
+        if dup:
+            continue
+        out[n, 0], out[n, 1], out[n, 2] = x[0], x[1], x[2]
+        n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def _error37(R, t, kk, uv, on_q, Kp, Kq):
+    """Eq (3.7): Σ squared pixel residuals over all markers; inf when a marker falls behind
+    the camera that sees it."""
+    err = 0.0
+    X = np.empty(3)
+    for m in range(kk.shape[0]):
+        k = kk[m]
+        if on_q[m]:   # seen by p at Rᵀ(q − t)
+            for a in range(3):
+                X[a] = R[0, a] * (k[0] - t[0]) + R[1, a] * (k[1] - t[1]) + R[2, a] * (k[2] - t[2])
+            K = Kp
+        else:         # seen by q at R p + t
+            for a in range(3):
+                X[a] = R[a, 0] * k[0] + R[a, 1] * k[1] + R[a, 2] * k[2] + t[a]
+            K = Kq
+        if not X[2] > 0.0:
+            return np.inf
+        u = (K[0, 0] * X[0] + K[0, 1] * X[1] + K[0, 2] * X[2]) / X[2]
+        v = (K[1, 1] * X[1] + K[1, 2] * X[2]) / X[2]
+        err += (u - uv[m, 0]) ** 2 + (v - uv[m, 1]) ** 2
+    return err
+
+
+@numba.njit(cache=True)
+def _solve_one(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout):
+    """All candidates of one problem, sorted by eq (3.7), duplicates removed; returns count."""
+    ranges = np.empty((MAX_ROOTS, 3))
+    P = np.empty((3, 3))
+    Q = np.empty((3, 3))
+    R = np.empty((3, 3))
+    t = np.empty(3)
+    n = 0
+    scale = 0.0
+    for m in range(kk.shape[0]):
+        scale = max(scale, np.sqrt(_dot(kk[m], kk[m])))
+    for r in range(tri.shape[0]):
+        tmpl, i, j, l = tri[r, 0], tri[r, 1], tri[r, 2], tri[r, 3]
+        nr = _triple_ranges(tmpl, kk[i], bb[i], kk[j], bb[j], kk[l], bb[l], use_filter, ranges)
+        for s in range(nr):
+            idx = (i, j, l)
+            for a in range(3):
+                m = idx[a]
+                for c in range(3):
+                    if on_q[m]:      # in {p}: range · bearing; in {q}: known
+                        P[a, c] = ranges[s, a] * bb[m, c]
+                        Q[a, c] = kk[m, c]
+                    else:            # in {p}: known; in {q}: range · bearing
+                        P[a, c] = kk[m, c]
+                        Q[a, c] = ranges[s, a] * bb[m, c]
+            if _arun(P, Q, R, t) < 1e-10:   # collinear reconstruction: rotation undetermined
+                continue
+            err = _error37(R, t, kk, uv, on_q, Kp, Kq)
+            if not np.isfinite(err):
+                continue
+            # duplicate of a kept candidate (same pose from another triple)?
+            dup = -1
+            for c in range(n):
+                d = 0.0
+                for a in range(3):
+                    d += abs(tout[c, a] - t[a])
+                    for b in range(3):
+                        d += scale * abs(Rout[c, a, b] - R[a, b])
+                if d <= 1e-7 * (scale + 1e-300):
+                    dup = c
+                    break
+            if dup >= 0:
+                if err < eout[dup]:
+                    eout[dup] = err
+                    Rout[dup] = R
+                    tout[dup] = t
+                continue
+            if n < eout.shape[0]:
+                Rout[n] = R
+                tout[n] = t
+                eout[n] = err
+                n += 1
+    # insertion sort by error
+    for a in range(1, n):
+        e = eout[a]
+        Ra = Rout[a].copy()
+        ta = tout[a].copy()
+        b = a - 1
+        while b >= 0 and eout[b] > e:
+            eout[b + 1] = eout[b]
+            Rout[b + 1] = Rout[b]
+            tout[b + 1] = tout[b]
+            b -= 1
+        eout[b + 1] = e
+        Rout[b + 1] = Ra
+        tout[b + 1] = ta
+    return n
+
+
+@numba.njit(cache=True)
+def _solve_many(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout, count):
+    for i in range(kk.shape[0]):
+        count[i] = _solve_one(kk[i], bb[i], uv[i], on_q, tri, Kp[i], Kq[i], use_filter, Rout[i], tout[i],
+                              eout[i])
+
+
+# ----------------------------------------------------------------------------------------------
+# validation and public entry points
+
+
+def _as_points(a, name, batch):
+    a = np.asarray(a, dtype=float)
+    want = 3 if batch else 2
+    if a.ndim not in (want - 1, want) or a.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3){' or (N, n, 3)' if batch else ''}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def _check_distinct(pts, name):
+    """Coincident markers (within a frame) make the distance equations degenerate."""
+    n = pts.shape[-2]
+    if n < 2:
+        return
+    d = np.linalg.norm(pts[..., :, None, :] - pts[..., None, :, :], axis=-1)
+    scale = max(np.abs(pts).max(), 1e-300)
+    iu = np.triu_indices(n, 1)
+    if np.any(d[..., iu[0], iu[1]] <= 1e-9 * scale):
+        raise ValueError(f"{name}: two markers coincide")
+
+
+def _check_not_collinear(pts, name):
+    if pts.shape[-2] < 3:
+        return
+    c = pts - pts.mean(-2, keepdims=True)
+    s = np.linalg.svd(c, compute_uv=False)
+    if np.any(s[..., 1] <= 1e-9 * s[..., 0]):
+        raise ValueError(f"{name}: the markers are collinear, the pose about their line is undetermined")
+
+
+def _check_pixels(uv, n, name, batch):
+    uv = np.asarray(uv, dtype=float)
+    if uv.shape[-1:] != (2,) or uv.shape[-2] != n or uv.ndim not in ((2, 3) if batch else (2,)):
+        raise ValueError(f"{name} must have shape ({n}, 2){f' or (N, {n}, 2)' if batch else ''}, got {uv.shape}")
+    if not np.all(np.isfinite(uv)):
+        raise ValueError(f"{name} must be finite (a marker that was not detected should be left out)")
+    return uv
+
+
+def _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch):
+    pts_q = _as_points(pts_q, "pts_q", batch)
+    pts_p = _as_points(pts_p, "pts_p", batch)
+    n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
+    uv_p = _check_pixels(uv_p, n_q, "uv_p", batch)
+    uv_q = _check_pixels(uv_q, n_p, "uv_q", batch)
+    K_p = np.asarray(K_p, float)
+    K_q = np.asarray(K_q, float)
+    if batch and K_p.ndim == 3:
+        K_p = np.stack([check_intrinsics(k, "K_p") for k in K_p])
+    else:
+        K_p = check_intrinsics(K_p, "K_p")
+    if batch and K_q.ndim == 3:
+        K_q = np.stack([check_intrinsics(k, "K_q") for k in K_q])
+    else:
+        K_q = check_intrinsics(K_q, "K_q")
+    if n_q + n_p < 3:
+        raise ValueError(f"need at least 3 markers in all (n_q + n_p), got {n_q} + {n_p}")
+    _check_distinct(pts_q, "pts_q")
+    _check_distinct(pts_p, "pts_p")
+    if n_p == 0:
+        _check_not_collinear(pts_q, "pts_q")
+    if n_q == 0:
+        _check_not_collinear(pts_p, "pts_p")
+    b_p = bearings(uv_p, K_p) if K_p.ndim == 2 else _bearings_batch(uv_p, K_p)
+    b_q = bearings(uv_q, K_q) if K_q.ndim == 2 else _bearings_batch(uv_q, K_q)
+    for b, name in ((b_p, "uv_p"), (b_q, "uv_q")):
+        if b.shape[-2] >= 2:
+            cos = np.einsum("...ik,...jk->...ij", b, b)
+            iu = np.triu_indices(b.shape[-2], 1)
+            if np.any(cos[..., iu[0], iu[1]] >= 1 - 1e-14):
+                raise ValueError(f"{name}: two markers project to the same pixel (coincident bearings)")
+    return pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q
+
+
+def _bearings_batch(uv, K):
+    return np.stack([bearings(u, k) for u, k in zip(uv, K)])
+
+
+def _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, N):
+    def bc(a, n):
+        return np.broadcast_to(a, (N, n, a.shape[-1]))
+    n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
+    kk = np.ascontiguousarray(np.concatenate([bc(pts_q, n_q), bc(pts_p, n_p)], axis=1))
+    bb = np.ascontiguousarray(np.concatenate([bc(b_p, n_q), bc(b_q, n_p)], axis=1))
+    uv = np.ascontiguousarray(np.concatenate([bc(uv_p, n_q), bc(uv_q, n_p)], axis=1))
+    on_q = np.arange(n_q + n_p) < n_q
+    return kk, bb, uv, on_q
+
+
+def solve_batch(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True,
+                max_triples: int | None = None) -> BatchSolution:
+    """Solve N problems with the same marker split at once (compiled loop).
+
+    Shapes as :func:`solve` with an optional leading N on every argument (markers and
+    intrinsics may be shared). Problems without a valid root get ``count == 0``; nothing raises
+    for them. Candidates of each problem are sorted by eq (3.7).
+    """
+    pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q = _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=True)
+    lead = [a.shape[0] for a in (pts_q, pts_p, uv_p, uv_q) if a.ndim == 3]
+    lead += [k.shape[0] for k in (K_p, K_q) if k.ndim == 3]
+    N = lead[0] if lead else 1
+    if any(n != N for n in lead):
+        raise ValueError(f"batch sizes differ: {lead}")
+    n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
+    tri = triples(n_q, n_p, max_triples)
+    kk, bb, uv, on_q = _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, N)
+    Kp = np.ascontiguousarray(np.broadcast_to(K_p, (N, 3, 3)))
+    Kq = np.ascontiguousarray(np.broadcast_to(K_q, (N, 3, 3)))
+    M = MAX_ROOTS * len(tri)
+    R = np.full((N, M, 3, 3), np.nan)
+    t = np.full((N, M, 3), np.nan)
+    err = np.full((N, M), np.inf)
+    count = np.zeros(N, dtype=np.int64)
+    _solve_many(kk, bb, uv, on_q, tri, Kp, Kq, bool(root_filter), R, t, err, count)
+    return BatchSolution(R, t, err, count)
+
+
+def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refine: bool = False,
+          method: str = "auto") -> list[Candidate]:
+    """Relative pose of two cameras from reciprocal marker observations, §3.3.
+
+    Parameters
+    ----------
+    pts_q : (n_q, 3) markers fixed on robot q, in frame {q}
+    pts_p : (n_p, 3) markers fixed on robot p, in frame {p}
+    uv_p : (n_q, 2) pixels of q's markers in camera p
+    uv_q : (n_p, 2) pixels of p's markers in camera q
+    K_p, K_q : 3×3 intrinsics
+    root_filter : apply eq (3.25) (observed markers farther than the observer's own markers)
+    refine : polish the three best candidates by nonlinear least squares on eq (3.7)
+    method : ``"triples"`` (octic per three-marker subset), ``"essential"`` (eq 3.30, needs ≥ 8
+        markers) or ``"auto"`` (triples below 8 markers, essential from 8)
+
+    Returns candidates ``q = R p + t`` (eq 3.3) sorted by eq (3.7) error. Leave undetected
+    (occluded) markers out: 2-2 with one marker missing is solved as 2-1 or 1-2.
+
+    Raises ``ValueError`` on degenerate input (shapes, non-finite values, singular K,
+    coincident or collinear markers, coincident pixels, fewer than three markers) and
+    :class:`NoValidRootError` when no root survives.
+    """
+    pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q = _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
+    n = pts_q.shape[0] + pts_p.shape[0]
+    if method not in ("auto", "triples", "essential"):
+        raise ValueError(f"method must be 'auto', 'triples' or 'essential', got {method!r}")
+    if method == "essential" or (method == "auto" and n >= 8):
+        cands = solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+    else:
+        tri = triples(pts_q.shape[0], pts_p.shape[0])
+        kk, bb, uv, on_q = _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, 1)
+        M = MAX_ROOTS * len(tri)
+        R, t, err = np.full((M, 3, 3), np.nan), np.full((M, 3), np.nan), np.full(M, np.inf)
+        k = _solve_one(kk[0], bb[0], uv[0], on_q, tri, K_p, K_q, bool(root_filter), R, t, err)
+        cands = [Candidate(R[i].copy(), t[i].copy(), float(err[i])) for i in range(k)]
+    if not cands:
+        raise NoValidRootError(f"no real root passes the root filter (eq 3.25) with every marker in front of "
+                               f"its camera (split {split_name(pts_q.shape[0], pts_p.shape[0])})")
+    if refine:
+        top = [_refine(c, pts_q, pts_p, uv_p, uv_q, K_p, K_q) for c in cands[:3]]
+        cands = sorted(top, key=lambda c: c.error) + cands[3:]
+    return cands
+
+
+def reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> float:
+    """Eq (3.7) for a pose: Σ‖p̄ᵢ − π(K_p Rᵀ(qᵢ − t))‖² + Σ‖q̄ᵢ − π(K_q (R pᵢ + t))‖² (pixels²)."""
+    kk = np.ascontiguousarray(np.concatenate([np.asarray(pts_q, float), np.asarray(pts_p, float)]))
+    uv = np.ascontiguousarray(np.concatenate([np.asarray(uv_p, float), np.asarray(uv_q, float)]))
+    on_q = np.arange(len(kk)) < len(pts_q)
+    return float(_error37(np.ascontiguousarray(R, float), np.ascontiguousarray(t, float), kk, uv, on_q,
+                          check_intrinsics(K_p), check_intrinsics(K_q)))
+
+
+def _residuals(x, pts_q, pts_p, uv_p, uv_q, K_p, K_q):
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec(x[:3]).as_matrix()
+    t = x[3:]
+    Xp = (pts_q - t) @ R
+    Xq = pts_p @ R.T + t
+    res = []
+    for X, K, uv in ((Xp, K_p, uv_p), (Xq, K_q, uv_q)):
+        if len(X):
+            h = X @ K.T
+            z = np.where(np.abs(h[:, 2:]) < 1e-12, 1e-12, h[:, 2:])
+            res.append((h[:, :2] / z - uv).ravel())
+    return np.concatenate(res)
+
+
+def refine(candidate: Candidate, pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> Candidate:
+    """Minimise eq (3.7) from ``candidate``; see :func:`_refine`."""
+    return _refine(candidate, pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+
+
+def _refine(candidate, pts_q, pts_p, uv_p, uv_q, K_p, K_q):
+    """Minimise eq (3.7) over (R, t) from ``candidate`` by Levenberg–Marquardt-type nonlinear
+    least squares (``scipy.optimize.least_squares``, rotation as a rotation vector)."""
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    pts_q, pts_p = np.asarray(pts_q, float), np.asarray(pts_p, float)
+    uv_p, uv_q = np.asarray(uv_p, float), np.asarray(uv_q, float)
+    K_p, K_q = check_intrinsics(K_p, "K_p"), check_intrinsics(K_q, "K_q")
+    x0 = np.concatenate([Rotation.from_matrix(candidate.R).as_rotvec(), candidate.t])
+    if len(pts_q) + len(pts_p) < 4:   # 3 markers give 6 residuals for 6 unknowns: already exact
+        return candidate
+    sol = least_squares(_residuals, x0, args=(pts_q, pts_p, uv_p, uv_q, K_p, K_q), method="lm")
+    R = Rotation.from_rotvec(sol.x[:3]).as_matrix()
+    t = sol.x[3:]
+    err = reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+    if not err <= candidate.error:
+        return candidate
+    return Candidate(R, t, err)
+
+
+def solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> list[Candidate]:
+    """Pose from ≥ 8 markers through the essential-matrix form (3.30), §3.3.6.
+
+    With E = [t]× R, every marker gives one linear equation in E: qᵢᵀ E p̂ᵢ = 0 for q's markers
+    and q̂ᵢᵀ E pᵢ = 0 for p's. The least-squares null vector of the stacked equations (the linear
+    eight-point algorithm) is projected onto the essential manifold and decomposed into two
+    rotations and a direction t̂; the scale s of t = s t̂ then follows in closed form from the
+    known marker positions (the distance relations the two-view problem lacks): each marker
+    must lie on its observation ray, a linear least-squares problem in s.
+    """
+    pts_q, pts_p = np.asarray(pts_q, float).reshape(-1, 3), np.asarray(pts_p, float).reshape(-1, 3)
+    K_p, K_q = check_intrinsics(K_p, "K_p"), check_intrinsics(K_q, "K_q")
+    n = len(pts_q) + len(pts_p)
+    if n < 8:
+        raise ValueError(f"the essential-matrix path needs at least 8 markers, got {n}")
+    b_p = bearings(uv_p, K_p) if len(pts_q) else np.zeros((0, 3))
+    b_q = bearings(uv_q, K_q) if len(pts_p) else np.zeros((0, 3))
+    # rows a ⊗ b with aᵀ E b = 0: (q_i, p̂_i) and (q̂_i, p_i)
+    left = np.concatenate([pts_q, b_q])
+    right = np.concatenate([b_p, pts_p])
+    A = np.einsum("ni,nj->nij", left, right).reshape(n, 9)
+    A /= np.linalg.norm(A, axis=1, keepdims=True)
+    E = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    U, _, Vt = np.linalg.svd(E)
+    if np.linalg.det(U) < 0:
+        U = -U
+    if np.linalg.det(Vt) < 0:
+        Vt = -Vt
+    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    t_dir = U[:, 2]
+    cands = []
+    for R in (U @ W @ Vt, U @ W.T @ Vt):
+        # q markers: q_i = s t̂ + γ R p̂_i  →  P_i (q_i − s t̂) = 0, P_i = I − r rᵀ, r = R p̂_i
+        # p markers: λ q̂_i = s t̂ + R p_i  →  P_i (s t̂ + R p_i) = 0, P_i = I − q̂ q̂ᵀ
+        r = b_p @ R.T
+        Pq = np.eye(3) - np.einsum("ni,nj->nij", r, r)
+        Pp = np.eye(3) - np.einsum("ni,nj->nij", b_q, b_q)
+        a = np.concatenate([Pq @ t_dir, Pp @ t_dir])
+        b = np.concatenate([np.einsum("nij,nj->ni", Pq, pts_q), -np.einsum("nij,nj->ni", Pp, pts_p @ R.T)])
+        s = float(np.sum(a * b) / np.sum(a * a))
+        t = s * t_dir
+        err = reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+        if np.isfinite(err):
+            cands.append(Candidate(R, t, err))
+    return sorted(cands, key=lambda c: c.error)
