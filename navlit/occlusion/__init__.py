@@ -1,0 +1,1 @@
+"""Chapter 4: the continuous occlusion model (cars as translucent ellipsoids)."""
