@@ -464,7 +464,7 @@ def load_progress(run_dir) -> list[dict]:
 
 # ------------------------------------------------------------------------------ the training loop
 def train_worker(cfg: HerConfig, run_dir=None, rank: int = 0, world: int = 1, progress: bool | None = True,
-                 log=None) -> list[dict]:
+                 log=None, stop=None) -> list[dict]:
     """Train one worker for ``cfg.n_epochs`` epochs (all workers run this together).
 
     With ``run_dir`` every epoch ends with a checkpoint (networks, optimisers, normalisers, RNG
@@ -472,7 +472,8 @@ def train_worker(cfg: HerConfig, run_dir=None, rank: int = 0, world: int = 1, pr
     epoch) and a rerun with the same arguments resumes from the last complete epoch; raising
     ``n_epochs`` extends a finished run. ``log(epoch, **metrics)`` is called after each epoch.
     ``progress``: True = tqdm bar per epoch and a summary line on stderr, False = summary line
-    only, None = silent. Returns the per-epoch history.
+    only, None = silent. ``stop(record) -> bool`` ends training early (one worker only).
+    Returns the per-epoch history.
     """
     from tqdm.auto import tqdm
 
@@ -538,6 +539,8 @@ def train_worker(cfg: HerConfig, run_dir=None, rank: int = 0, world: int = 1, pr
                 _atomic_save({"config": {**cfg.to_dict(), "world_size": world}, "history": w.history},
                              run_dir / "progress.json",
                              lambda o, p: Path(p).write_text(json.dumps(o, indent=1) + "\n"))
+        if stop is not None and world == 1 and stop(rec):
+            break
     return w.history
 
 
@@ -550,14 +553,15 @@ def _spawned(rank, cfg, run_dir, world, port, progress):
         dist.shutdown()
 
 
-def train(cfg: HerConfig, run_dir=None, workers: int = 1, progress: bool | None = True, log=None) -> list[dict]:
+def train(cfg: HerConfig, run_dir=None, workers: int = 1, progress: bool | None = True, log=None,
+          stop=None) -> list[dict]:
     """Train with ``workers`` processes (``torch.distributed``, gloo); one worker runs in this
     process. Several workers need ``run_dir`` (the history is read back from it)."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     torch.set_num_threads(1)
     if workers == 1:
-        return train_worker(cfg, run_dir, 0, 1, progress, log)
+        return train_worker(cfg, run_dir, 0, 1, progress, log, stop)
     if run_dir is None:
         raise ValueError("several workers need a run_dir")
     import torch.multiprocessing as mp

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["GridWorld", "make_world", "random_walk", "learn", "greedy_success", "shortest_paths",
+__all__ = ["GridWorld", "make_world", "default_world", "initial_table", "random_walk", "learn", "greedy_success", "shortest_paths",
            "learn_reference", "MODES", "ACTIONS"]
 
 #: action -> (drow, dcol): north, east, south, west
@@ -148,17 +148,24 @@ def _check(world, transitions, mode, gamma, sweeps, alpha):
     return tr.astype(np.int64)
 
 
+def initial_table(n_states: int, n_actions: int, mode: str, gamma: float) -> np.ndarray:
+    """"By default all states are unreachable" (Alg 3): −∞ for FWRL, the lowest return
+    −1/(1−γ) for the Q-learners, so actions never tried are never preferred."""
+    return np.full((n_states, n_actions, n_states), -np.inf if mode == "fwrl" else -1.0 / (1.0 - gamma))
+
+
 def learn(world: GridWorld, transitions, mode: str, *, gamma: float = 0.9, sweeps: int = 1,
           alpha: float = 1.0, Q0: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Replay ``transitions`` ``sweeps`` times with ``mode`` (see the module docstring).
 
     Returns ``(Q, reward_computations)``; ``Q[s, a, g]`` has shape (S, A, S). FWRL needs
-    ``gamma = 1``, the other modes ``gamma < 1``. ``Q0`` continues from a previous table.
+    ``gamma = 1``, the other modes ``gamma < 1``. ``Q0`` continues from a previous table
+    (default :func:`initial_table`).
     """
     tr = _check(world, transitions, mode, gamma, sweeps, alpha)
     S, A = world.n_states, world.n_actions
     if Q0 is None:
-        Q = np.full((S, A, S), -np.inf if mode == "fwrl" else 0.0)
+        Q = initial_table(S, A, mode, gamma)
     else:
         Q = np.array(Q0, dtype=np.float64)
         if Q.shape != (S, A, S):
@@ -235,7 +242,7 @@ def learn_reference(world: GridWorld, transitions, mode: str, *, gamma: float = 
     """Plain numpy version of :func:`learn` (vectorised over goals), for the tests."""
     tr = _check(world, transitions, mode, gamma, sweeps, alpha)
     S, A = world.n_states, world.n_actions
-    Q = np.full((S, A, S), -np.inf if mode == "fwrl" else 0.0)
+    Q = initial_table(S, A, mode, gamma)
     goals, count = np.arange(S), 0
     for _ in range(sweeps):
         for s, a, s2 in tr:

@@ -1,0 +1,167 @@
+"""Figures of Chapter 6: learning curves (Fig 6.2–6.5 counterparts) and the tabular world."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import viz
+
+__all__ = ["Table", "METHOD_STYLE", "curves", "plot_curves", "fetch_figure", "first_epoch_reaching", "summary_rows",
+           "plot_values", "plot_tabular_progress", "reward_count_table"]
+
+#: the thesis' colours: ours red, HER blue, FWRL green
+METHOD_STYLE = {
+    "ours": dict(color=viz.COLORS["vermillion"], label="ours (path reward + step loss)"),
+    "her": dict(color=viz.COLORS["blue"], label="HER"),
+    "fwrl": dict(color=viz.COLORS["green"], label="FWRL"),
+    "ours-nostep": dict(color=viz.COLORS["orange"], label="ours without step loss"),
+    "ours-goalrew": dict(color=viz.COLORS["purple"], label="ours + goal reward"),
+}
+
+
+def curves(result: dict, metric: str, x: str = "epoch"):
+    """Per-epoch ``(x_mean, mean, lo, hi, n_seeds)`` of ``metric`` over the seeds of one results
+    file, up to the last epoch that some seed reached (``lo``/``hi``: min and max over seeds)."""
+    runs = [r["history"] for r in result["runs"] if r["history"]]
+    if not runs:
+        raise ValueError("the result holds no finished epoch")
+    n = max(len(h) for h in runs)
+    xs, m, lo, hi, k = (np.full(n, np.nan) for _ in range(5))
+    for e in range(n):
+        vals = [h[e][metric] for h in runs if len(h) > e]
+        xv = [h[e][x] for h in runs if len(h) > e]
+        xs[e], m[e], lo[e], hi[e], k[e] = np.mean(xv), np.mean(vals), np.min(vals), np.max(vals), len(vals)
+    return xs, m, lo, hi, k
+
+
+def plot_curves(ax, results: dict, metric: str, x: str = "epoch", *, styles=None, label_suffix=""):
+    """Mean over seeds (line) and min–max band for each ``{method: result}``."""
+    styles = styles or METHOD_STYLE
+    for key, res in results.items():
+        st = dict(styles.get(key, {}))
+        xs, m, lo, hi, k = curves(res, metric, x)
+        n_seeds = int(k.max())
+        st["label"] = f"{st.get('label', key)}{label_suffix} ({n_seeds} seed{'s' if n_seeds > 1 else ''})"
+        ax.plot(xs, m, **st)
+        if n_seeds > 1:
+            ax.fill_between(xs, lo, hi, color=st.get("color"), alpha=0.2, lw=0)
+    ax.set_xlabel({"epoch": "epoch", "reward_computations": "reward computations (counted)",
+                   "thesis_formula": "reward computations (thesis' formula)"}[x])
+    ax.set_ylabel({"success_rate": "success rate", "distance": "distance to goal (m)"}[metric])
+    if x != "epoch":
+        ax.set_xscale("log")
+
+
+def fetch_figure(results_by_task: dict, *, x_counts: str = "reward_computations"):
+    """Fig 6.2 layout: one row per task; success and distance vs epochs and vs reward counts."""
+    import matplotlib.pyplot as plt
+
+    n = len(results_by_task)
+    fig, axes = plt.subplots(n, 4, figsize=(13, 2.9 * n), squeeze=False)
+    for row, (task, results) in zip(axes, results_by_task.items()):
+        for ax, (metric, x) in zip(row, [("success_rate", "epoch"), ("success_rate", x_counts),
+                                         ("distance", "epoch"), ("distance", x_counts)]):
+            plot_curves(ax, results, metric, x)
+            ax.set_title(task)
+        row[0].set_ylim(-0.02, 1.02)
+        row[1].set_ylim(-0.02, 1.02)
+    axes[0, 0].legend(loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def first_epoch_reaching(history: list[dict], level: float = 0.9, key: str = "success_rate"):
+    """The first record whose ``key`` is ≥ ``level`` (None if never)."""
+    return next((h for h in history if h[key] >= level), None)
+
+
+def summary_rows(results: dict, level: float = 0.9) -> list[dict]:
+    """For each method and seed: epochs done, first epoch at ``level`` success, counted and
+    formula reward computations there, final success and distance."""
+    rows = []
+    for key, res in results.items():
+        for r in res["runs"]:
+            h = r["history"]
+            hit = first_epoch_reaching(h, level)
+            rows.append({"method": key, "seed": r["seed"], "epochs": f"{r['epochs_done']}/{r['epochs_planned']}",
+                         "first epoch ≥ %.1f" % level: hit["epoch"] if hit else None,
+                         "rewards counted": hit["reward_computations"] if hit else None,
+                         "rewards (thesis formula)": hit["thesis_formula"] if hit else None,
+                         "final success": h[-1]["success_rate"] if h else None,
+                         "final distance (m)": h[-1]["distance"] if h else None,
+                         "hours": h[-1]["wall_s"] / 3600 if h else None})
+    return rows
+
+
+def reward_count_table(results: dict) -> list[dict]:
+    """Counted vs formula reward computations per epoch (first seed, last epoch done)."""
+    rows = []
+    for key, res in results.items():
+        h = res["runs"][0]["history"]
+        if not h:
+            continue
+        e = h[-1]
+        rows.append({"method": key, "epochs": e["epoch"], "rollout rewards": e["rollout_rewards"],
+                     "relabel rewards": e["relabel_rewards"], "counted": e["reward_computations"],
+                     "thesis formula": e["thesis_formula"],
+                     "counted / formula": e["reward_computations"] / e["thesis_formula"]})
+    return rows
+
+
+# ------------------------------------------------------------------------------------- tabular
+def plot_values(axes, world, tables: dict, goal: int, *, vmin=None):
+    """``max_a Q[s, a, goal]`` on the map for each ``{title: Q}``; −∞ (unreachable) is white."""
+    goal_cell = world.cells[goal]
+    finite = [Q.max(axis=1)[:, goal] for Q in tables.values()]
+    lo = vmin if vmin is not None else min(np.min(v[np.isfinite(v)]) for v in finite if np.isfinite(v).any())
+    for ax, (title, Q) in zip(np.atleast_1d(axes).flat, tables.items()):
+        img = np.full(world.occupied.shape, np.nan)
+        v = Q.max(axis=1)[:, goal]
+        img[world.cells[:, 0], world.cells[:, 1]] = np.where(np.isfinite(v), v, np.nan)
+        ax.imshow(np.where(world.occupied, 1.0, np.nan), cmap="gray_r", vmin=0, vmax=1.5, origin="lower")
+        im = ax.imshow(img, origin="lower", cmap="viridis", vmin=lo, vmax=0, interpolation="nearest")
+        ax.plot(goal_cell[1], goal_cell[0], "*", ms=14, color=viz.COLORS["vermillion"], mec="white")
+        ax.set_title(title)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.grid(False)
+    return im
+
+
+def plot_tabular_progress(ax, sweeps, success: dict, *, ylabel="greedy policy reaches the goal"):
+    styles = {"goal-reward": dict(color=viz.COLORS["blue"], label="Q-learning, goal reward (HER)"),
+              "path-step": dict(color=viz.COLORS["vermillion"], lw=1.0, ms=5, mfc="none",
+                                label="path reward + one-step loss (ours)"),
+              "path-nostep": dict(color=viz.COLORS["orange"], ls="--", label="path reward, no step loss"),
+              "fwrl": dict(color=viz.COLORS["green"], label="Floyd–Warshall RL")}
+    for mode, vals in success.items():
+        ax.plot(sweeps, vals, **{"marker": "o", "ms": 3, "lw": 2.5, **styles[mode]})
+    ax.set_xlabel("sweeps over the experience")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(loc="center right")
+
+
+class Table:
+    """A list of row dicts shown as an HTML table in notebooks (plain text elsewhere)."""
+
+    def __init__(self, rows: list[dict], digits: int = 3):
+        self.rows, self.digits = rows, digits
+
+    def _fmt(self, v):
+        if v is None or (isinstance(v, float) and not np.isfinite(v)):
+            return "–"
+        if isinstance(v, (float, np.floating)):
+            return f"{v:.{self.digits}g}" if abs(v) < 1e4 else f"{v:.3e}"
+        return str(v)
+
+    def _repr_html_(self) -> str:
+        cols = list(dict.fromkeys(k for r in self.rows for k in r))
+        head = "".join(f"<th>{c}</th>" for c in cols)
+        body = "".join("<tr>" + "".join(f"<td>{self._fmt(r.get(c))}</td>" for c in cols) + "</tr>" for r in self.rows)
+        return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+    def __repr__(self) -> str:
+        from ..bench import format_table
+
+        return format_table([{k: self._fmt(v) for k, v in r.items()} for r in self.rows])
