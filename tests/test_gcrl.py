@@ -184,7 +184,7 @@ def test_loss_functions_and_their_gradients():
     # the lower bound pushes Q_m up only where a path via w is better
     qm = torch.tensor([[-5.0], [-1.0]], requires_grad=True)
     lo = L.fwrl_lower_loss(torch.tensor([[-1.0], [-1.0]]), torch.tensor([[-2.0], [-2.0]]), qm, 0.98)
-    assert float(lo) == pytest.approx(4.0 / 2)
+    assert lo.item() == pytest.approx(4.0 / 2)
     lo.backward()
     np.testing.assert_allclose(qm.grad.numpy().ravel(), [-2.0, 0.0])
 

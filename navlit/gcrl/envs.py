@@ -54,9 +54,13 @@ class RewardCounter:
 
 
 def _register():
-    import gymnasium as gym
-    import gymnasium_robotics
+    import contextlib
+    import io
 
+    import gymnasium as gym
+
+    with contextlib.redirect_stderr(io.StringIO()):  # a version notice printed at import
+        import gymnasium_robotics
     gym.register_envs(gymnasium_robotics)
     return gym
 

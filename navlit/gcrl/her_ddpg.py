@@ -475,7 +475,7 @@ def train_worker(cfg: HerConfig, run_dir=None, rank: int = 0, world: int = 1, pr
     only, None = silent. ``stop(record) -> bool`` ends training early (one worker only).
     Returns the per-epoch history.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     w = _build(cfg, rank)
     T = w.buffer.T

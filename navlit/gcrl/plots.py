@@ -53,19 +53,24 @@ def plot_curves(ax, results: dict, metric: str, x: str = "epoch", *, styles=None
 
 
 def fetch_figure(results_by_task: dict, *, x_counts: str = "reward_computations"):
-    """Fig 6.2 layout: one row per task; success and distance vs epochs and vs reward counts."""
+    """Fig 6.2 panels for each task, as a 2 × 2 block: success (top) and distance to the goal
+    (bottom) against epochs (left) and reward computations (right); tasks stacked."""
     import matplotlib.pyplot as plt
 
     n = len(results_by_task)
-    fig, axes = plt.subplots(n, 4, figsize=(13, 2.9 * n), squeeze=False)
-    for row, (task, results) in zip(axes, results_by_task.items()):
-        for ax, (metric, x) in zip(row, [("success_rate", "epoch"), ("success_rate", x_counts),
-                                         ("distance", "epoch"), ("distance", x_counts)]):
+    fig, axes = plt.subplots(2 * n, 2, figsize=(10, 6.0 * n), squeeze=False)
+    for k, (task, results) in enumerate(results_by_task.items()):
+        block = axes[2 * k: 2 * k + 2]
+        for ax, (metric, x) in zip(block.flat, [("success_rate", "epoch"), ("success_rate", x_counts),
+                                                ("distance", "epoch"), ("distance", x_counts)]):
             plot_curves(ax, results, metric, x)
             ax.set_title(task)
-        row[0].set_ylim(-0.02, 1.02)
-        row[1].set_ylim(-0.02, 1.02)
-    axes[0, 0].legend(loc="lower right")
+            if metric == "success_rate":
+                ax.set_ylim(-0.02, 1.02)
+            else:
+                ax.set_yscale("log")
+        block[0, 0].legend(loc="lower right")
+    viz.label_panels(axes)
     fig.tight_layout()
     return fig
 
