@@ -7,7 +7,7 @@ import numpy as np
 from .. import viz
 
 __all__ = ["Table", "METHOD_STYLE", "curves", "plot_curves", "fetch_figure", "first_epoch_reaching", "summary_rows",
-           "plot_values", "plot_tabular_progress", "reward_count_table"]
+           "plot_values", "plot_tabular_progress", "reward_count_table", "plot_relabelling"]
 
 #: the thesis' colours: ours red, HER blue, FWRL green
 METHOD_STYLE = {
@@ -170,3 +170,24 @@ class Table:
         from ..bench import format_table
 
         return format_table([{k: self._fmt(v) for k, v in r.items()} for r in self.rows])
+
+
+def plot_relabelling(ax, episode: dict, batch, *, dims=(0, 1)):
+    """One stored episode (achieved goals as a path, desired goal as a star) and the goals a
+    HER minibatch trained on: relabelled ones (dots on the path, joined to the transition's own
+    position) and original ones (at the star)."""
+    i, j = dims
+    ag, g = episode["ag"][0], episode["g"][0, 0]
+    ax.plot(ag[:, i], ag[:, j], "-", color=viz.COLORS["black"], lw=1, label="achieved goals $g_t$ of the episode")
+    ax.plot(ag[0, i], ag[0, j], "o", color=viz.COLORS["black"], ms=5)
+    ax.plot(g[i], g[j], "*", ms=16, color=viz.COLORS["vermillion"], label="desired goal $g_e$")
+    rel = batch.relabelled
+    for a, b in zip(batch.ag[rel], batch.g[rel]):
+        ax.annotate("", xy=(b[i], b[j]), xytext=(a[i], a[j]),
+                    arrowprops=dict(arrowstyle="->", color=viz.COLORS["sky"], lw=0.8, alpha=0.7))
+    ax.plot(batch.g[rel, i], batch.g[rel, j], ".", color=viz.COLORS["blue"], ms=7,
+            label=f"relabelled goal $g_{{t+f}}$ ({rel.sum()} of {len(rel)})")
+    ax.set_xlabel(f"achieved goal coordinate {i} (m)")
+    ax.set_ylabel(f"achieved goal coordinate {j} (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize=8)
