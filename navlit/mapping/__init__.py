@@ -1,0 +1,1 @@
+"""Chapter 2: occupancy grid mapping on higher-order factor graphs."""

@@ -1,0 +1,119 @@
+"""Subgradient dual decomposition: Alg 2, eq (2.24)–(2.26), one slave per factor (§2.6.4).
+
+With one multiplier per edge and label, only the difference ``delta[e] = mu_{if}(1) - mu_{if}(0)``
+matters. The dual function is ``g(delta) = sum_f min_{x^f} theta_f(x^f) + sum_{i in n(f)} delta_if x_i^f``
+on the subspace ``sum_{f in n(i)} delta_if = 0`` for every cell ``i``; there, for every map ``x``,
+``g(delta) <= E(x)`` (put ``x^f = x_f`` in every slave: the multipliers cancel), so ``g`` is a lower
+bound on the energy, reported beside the primal energy. Each iteration solves every slave with
+the pattern method (:func:`navlit.mapping.factors.slave_minimum`), then moves the multipliers of
+the disagreeing slaves along the projected subgradient:
+``delta_if += alpha_t (x_i^f - mean_{g in n(i)} x_i^g)``, which keeps the constraint. Edges whose
+slaves agree get zero update: the work goes where the factors disagree.
+
+Primal map: cells whose slaves agree take the agreed value; the others (eq 2.26) take the
+majority of their slaves' votes (with the zero-sum multipliers of this formulation eq (2.26)'s
+``argmax sum_f mu_if`` is degenerate, so we use the votes).
+
+Step sizes (Fig 2.2): ``"constant"`` (``alpha``; the thesis used 50 with the PCSM),
+``"sqrt"`` (``alpha / sqrt(1 + t)``) and ``"polyak"`` (``(E_best - g_t) / ||s_t||^2``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .factors import _slave_factor, energy, factor_tables
+from .graph import check_graph
+from .result import CpuClock, MapResult
+
+__all__ = ["dual_decomposition", "STEPS"]
+
+STEPS = ("constant", "sqrt", "polyak")
+
+
+@numba.njit(cache=True)
+def _solve_slaves(ptr, cells, thf, thn, delta, xs, votes):
+    """Every slave's minimiser into ``xs`` (E,), their minima summed (the dual value), and the
+    number of slaves voting 'occupied' for each cell into ``votes``."""
+    votes[:] = 0.0
+    dual = 0.0
+    for f in range(ptr.shape[0] - 1):
+        s = ptr[f]
+        n = ptr[f + 1] - s
+        dual += _slave_factor(delta[s:s + n], thf[s:s + n], thn[f], n, xs[s:s + n])
+    for e in range(cells.shape[0]):
+        votes[cells[e]] += xs[e]
+    return dual
+
+
+@numba.njit(cache=True)
+def _subgradient_norm2(cells, xs, mean):
+    s = 0.0
+    for e in range(cells.shape[0]):
+        d = xs[e] - mean[cells[e]]
+        s += d * d
+    return s
+
+
+@numba.njit(cache=True)
+def _step(cells, xs, mean, delta, alpha):
+    for e in range(cells.shape[0]):
+        delta[e] += alpha * (xs[e] - mean[cells[e]])
+
+
+def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 50.0, max_iters: int = 200,
+                       cpu_budget_s: float | None = None, name: str | None = None) -> MapResult:
+    """Subgradient DD (Alg 2). The trace holds the primal energy of the current map (``energy``),
+    the best so far (``best_energy``), and the dual value (``dual``: a lower bound on every energy)."""
+    graph = check_graph(graph)
+    if step not in STEPS:
+        raise ValueError(f"step must be one of {STEPS}, got {step!r}")
+    if not (np.isfinite(alpha) and alpha > 0):
+        raise ValueError(f"alpha must be a positive step size, got {alpha!r}")
+    if int(max_iters) < 1:
+        raise ValueError(f"max_iters must be >= 1, got {max_iters!r}")
+    tables = factor_tables(graph, model)
+    ptr, cells, thf, thn = graph.factor_ptr, graph.cell_index, tables.theta_first, tables.theta_none
+    deg = graph.degree.astype(np.float64)
+    seen = deg > 0
+    delta = np.zeros(graph.n_edges)
+    xs = np.zeros(graph.n_edges, np.uint8)
+    votes = np.zeros(graph.n_cells)
+    clock = CpuClock()
+    trace = {"cpu_s": [], "energy": [], "best_energy": [], "dual": [], "disagreeing": [], "alpha": []}
+    best_e, best_x, best_dual = np.inf, None, -np.inf
+    for t in range(int(max_iters)):
+        with clock:
+            dual = _solve_slaves(ptr, cells, thf, thn, delta, xs, votes)
+            mean = np.divide(votes, deg, out=np.zeros_like(votes), where=seen)
+            x = mean > 0.5
+            disagree = int(np.count_nonzero((mean > 0) & (mean < 1)))
+            if step == "polyak":
+                e_now = energy(graph, tables, x)  # the Polyak step needs the primal energy
+        if step != "polyak":
+            e_now = energy(graph, tables, x)
+        if e_now < best_e:
+            best_e, best_x = e_now, x.copy()
+        best_dual = max(best_dual, dual)
+        with clock:
+            if step == "constant":
+                a = alpha
+            elif step == "sqrt":
+                a = alpha / np.sqrt(1.0 + t)
+            else:
+                norm2 = _subgradient_norm2(cells, xs, mean)
+                a = (best_e - dual) / norm2 if norm2 > 0 else 0.0
+            if disagree:
+                _step(cells, xs, mean, delta, a)
+        for k, v in (("cpu_s", clock.total), ("energy", e_now), ("best_energy", best_e), ("dual", dual),
+                     ("disagreeing", disagree), ("alpha", a)):
+            trace[k].append(v)
+        if disagree == 0 or best_e - best_dual <= 1e-9 * max(1.0, abs(best_e)):
+            break  # all slaves agree: the primal is optimal (dual = primal)
+        if cpu_budget_s is not None and clock.total >= cpu_budget_s:
+            break
+    label = name or f"DD ({step}, alpha={alpha:g})"
+    return MapResult(label, best_x.reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()}, None,
+                     {"step": step, "alpha": alpha, "iterations": len(trace["cpu_s"]), "best_dual": best_dual,
+                      "gap": best_e - best_dual, "multipliers": delta})
