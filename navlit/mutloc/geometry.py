@@ -7,6 +7,7 @@ optical axis, x right, y down. A point maps from {p} to {q} by ``q = R p + t`` (
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,13 +26,16 @@ def check_intrinsics(K, name: str = "K") -> np.ndarray:
     K = np.asarray(K, dtype=float)
     if K.shape != (3, 3):
         raise ValueError(f"{name} must be 3x3, got shape {K.shape}")
-    if not np.all(np.isfinite(K)):
+    (fx, _, _), (k10, fy, _), (k20, k21, k22) = k = K.tolist()
+    if not all(math.isfinite(v) for row in k for v in row):
         raise ValueError(f"{name} must be finite")
-    if K[2, 2] <= 0 or np.any(K[2, :2] != 0) or K[1, 0] != 0:
+    if k22 <= 0 or k20 != 0 or k21 != 0 or k10 != 0:
         raise ValueError(f"{name} must be an upper-triangular intrinsic matrix with last row (0, 0, 1), got\n{K}")
-    K = K / K[2, 2]
-    if not (K[0, 0] > 0 and K[1, 1] > 0):
-        raise ValueError(f"{name} must have positive focal lengths, got fx={K[0, 0]}, fy={K[1, 1]} (singular K?)")
+    if k22 != 1.0:
+        K = K / k22
+        fx, fy = fx / k22, fy / k22
+    if not (fx > 0 and fy > 0):
+        raise ValueError(f"{name} must have positive focal lengths, got fx={fx}, fy={fy} (singular K?)")
     return K
 
 

@@ -6,7 +6,8 @@ is monotonic between consecutive roots of ``f^(k+1)``, so each such piece holds 
 root, found by Newton's method safeguarded with bisection (the derivative is the polynomial of
 the level below). This is exact isolation, needs no complex arithmetic, and for a degree-8
 polynomial costs ~1 µs — a companion-matrix eigenvalue solve costs ~20 µs in numba.
-A critical point where ``|f|`` is at rounding level is returned as a (double) root.
+A critical point where ``|f|`` is at rounding level is returned as a (double) root; the solver
+uses a looser tolerance and lets Newton's method on the original equations decide.
 
 The numpy reference is :func:`real_roots_reference` (``numpy.roots`` = companion eigenvalues).
 """
@@ -62,14 +63,23 @@ def _split(a, b):
 
 
 @numba.njit(cache=True)
-def _safe_newton(c, n, a, b, fa, step_tol):
+def _safe_newton(c, n, a, b, fa, fb, flat_a, flat_b, step_tol):
     """The root of f (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
     Newton's method, bisecting whenever Newton would leave the bracket or fails to halve the
     step (Numerical Recipes' rtsafe). Stops after a Newton step smaller than ``step_tol``·|x|
-    (in the quadratic regime the result is then accurate to about step_tol²)."""
+    (in the quadratic regime the result is then accurate to about step_tol²).
+
+    When both ends are critical points (``flat_a``, ``flat_b``: f' = 0 there), Newton starts at
+    the root of the cubic Hermite interpolant with zero end slopes, f(a) + (f(b) − f(a))(3s² − 2s³)."""
+    if flat_a and flat_b:
+        r = fa / (fa - fb)
+        x = a + (b - a) * (0.5 - np.sin(np.arcsin(1.0 - 2.0 * r) / 3.0))
+        if not (a < x < b):
+            x = _split(a, b)
+    else:
+        x = _split(a, b)
     if fa > 0.0:          # orient so that f(a) < 0 < f(b)
         a, b = b, a
-    x = _split(min(a, b), max(a, b))
     dxold = abs(b - a)
     dx = dxold
     f, df = _horner2(c, n, x)
@@ -99,22 +109,27 @@ def _safe_newton(c, n, a, b, fa, step_tol):
 
 
 @numba.njit(cache=True)
-def _real_roots(coef, lo, hi, out):
+def _real_roots(coef, lo, hi, out, tangent_tol=1e-11):
     """Roots of ascending ``coef`` in [lo, hi] into ``out``; returns how many (sorted)."""
+    m = coef.shape[0]
+    return _real_roots_ws(coef, lo, hi, out, np.empty((m, m)), np.empty(m + 1), np.empty(m + 1), tangent_tol)
+
+
+@numba.njit(cache=True)
+def _real_roots_ws(coef, lo, hi, out, D, pts, newp, tangent_tol):
+    """:func:`_real_roots` with caller-provided work arrays D (≥ n+1 × n+1), pts, newp (≥ n+2).
+    A critical point where |f| ≤ ``tangent_tol`` · Σ|cᵢ||x|ⁱ is returned as a (double) root."""
     n = coef.shape[0] - 1
     while n > 0 and coef[n] == 0.0:
         n -= 1
     if n == 0 or not (lo < hi):
         return 0
     # derivative table: D[k] = k-th derivative, degree n - k
-    D = np.zeros((n + 1, n + 1))
     for i in range(n + 1):
         D[0, i] = coef[i]
     for k in range(1, n + 1):
         for i in range(n - k + 1):
             D[k, i] = D[k - 1, i + 1] * (i + 1)
-    pts = np.empty(n + 2)
-    newp = np.empty(n + 2)
     # the lowest level solved in closed form: D[n-1] (linear) or D[n-2] (quadratic)
     npts = 0
     if n == 1:
@@ -154,9 +169,9 @@ def _real_roots(coef, lo, hi, out):
                     newp[nn] = a
                     nn += 1
             elif fb != 0.0 and (fa < 0.0) != (fb < 0.0):
-                newp[nn] = _safe_newton(c, deg, a, b, fa, 1e-8 if k == 0 else 1e-5)
+                newp[nn] = _safe_newton(c, deg, a, b, fa, fb, j > 0, j < npts, 1e-8 if k == 0 else 1e-5)
                 nn += 1
-            elif k == 0 and j < npts and abs(fb) <= 1e-11 * _horner_abs(c, deg, b):
+            elif k == 0 and j < npts and abs(fb) <= tangent_tol * _horner_abs(c, deg, b):
                 # tangent (double) root at a critical point
                 if nn == 0 or newp[nn - 1] < b:
                     newp[nn] = b

@@ -30,8 +30,8 @@ import numpy as np
 
 from . import _octic
 from .geometry import bearings, check_intrinsics
-from .orientation import _arun
-from .roots import _real_roots, _root_bound
+from .orientation import _arun3
+from .roots import _real_roots_ws, _root_bound
 
 __all__ = ["Candidate", "BatchSolution", "NoValidRootError", "solve", "solve_batch", "solve_essential",
            "refine", "reprojection_error", "triples", "split_name"]
@@ -110,15 +110,19 @@ def _dot(a, b):
 @numba.njit(cache=True)
 def _pair(same, km, bm, kn, bn, e):
     """Coefficients of the distance equation of markers m, n (eq 3.12) in their ranges
-    (x_m, x_n): e = (a, b, c, d, f, g) for a x_m² + b x_n² + c x_m x_n + d x_m + f x_n + g = 0."""
+    (x_m, x_n): e = (a, b, c, d, f, g, w) for a x_m² + b x_n² + c x_m x_n + d x_m + f x_n + g = 0;
+    w = ‖b_m − b_n‖² for a same-side pair (then c = −2 + w), −1 for a mixed pair."""
     if same:   # ‖x_m b_m − x_n b_n‖² = ‖k_m − k_n‖²  (3.12a)
+        w0, w1, w2 = bm[0] - bn[0], bm[1] - bn[1], bm[2] - bn[2]
+        w = w0 * w0 + w1 * w1 + w2 * w2
         e[0] = 1.0
         e[1] = 1.0
-        e[2] = -2.0 * _dot(bm, bn)
+        e[2] = -2.0 + w
         e[3] = 0.0
         e[4] = 0.0
         dx, dy, dz = km[0] - kn[0], km[1] - kn[1], km[2] - kn[2]
         e[5] = -(dx * dx + dy * dy + dz * dz)
+        e[6] = w
     else:      # ‖x_m b_m − k_n‖² = ‖k_m − x_n b_n‖²  (3.12b, c)
         e[0] = 1.0
         e[1] = -1.0
@@ -126,11 +130,17 @@ def _pair(same, km, bm, kn, bn, e):
         e[3] = -2.0 * _dot(bm, kn)
         e[4] = 2.0 * _dot(km, bn)
         e[5] = _dot(kn, kn) - _dot(km, km)
+        e[6] = -1.0
 
 
 @numba.njit(cache=True, inline="always")
 def _ev(e, x, y):
-    return e[0] * x * x + e[1] * y * y + e[2] * x * y + e[3] * x + e[4] * y + e[5]
+    """The distance equation's residual, evaluated without the cancellation of the expanded form:
+    (x − y)² + w x y − d² for same-side pairs, (x − y)(x + y) + d x + f y + g for mixed ones."""
+    if e[6] >= 0.0:
+        d = x - y
+        return d * d + e[6] * x * y + e[5]
+    return (x - y) * (x + y) + e[3] * x + e[4] * y + e[5]
 
 
 @numba.njit(cache=True)
@@ -154,11 +164,18 @@ def _quad_roots(a, b, c, out):
 
 @numba.njit(cache=True)
 def _solve3(e12, e23, e13, x):
-    """Newton steps on the three equations for the ranges x (in place); returns max |residual|."""
-    for _ in range(3):
+    """Newton steps on the three equations for the ranges x (in place); returns max |residual|.
+    Gives up early when the residual does not shrink (a wrong start)."""
+    prev = np.inf
+    for it in range(10):
         f0 = _ev(e12, x[0], x[1])
         f1 = _ev(e23, x[1], x[2])
         f2 = _ev(e13, x[0], x[2])
+        s = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+        res = max(abs(f0), abs(f1), abs(f2))
+        if res <= 1e-15 * s or (it >= 2 and res > 1e-4 * s and res > 0.5 * prev):
+            break
+        prev = res
         # Jacobian rows: d/dx0, d/dx1, d/dx2
         j00 = 2 * e12[0] * x[0] + e12[2] * x[1] + e12[3]
         j01 = 2 * e12[1] * x[1] + e12[2] * x[0] + e12[4]
@@ -182,20 +199,34 @@ def _solve3(e12, e23, e13, x):
     return max(r, abs(_ev(e13, x[0], x[2])))
 
 
+WS_SIZE = 7 * 3 + 9 + 9 + 81 + 10 + 10 + 2 + 2 + 3 + MAX_ROOTS
+
+
 @numba.njit(cache=True)
-def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out):
-    """Ranges (x_i, x_j, x_l) solving the triple's equations; returns how many (≤ 8)."""
-    e12 = np.empty(6)
-    e23 = np.empty(6)
-    e13 = np.empty(6)
-    coef = np.empty(9)
+def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out, ws):
+    """Ranges (x_i, x_j, x_l) solving the triple's equations; returns how many (≤ 8).
+    ``ws`` is a work array of :data:`WS_SIZE` floats."""
+    e12 = ws[0:7]
+    e23 = ws[7:14]
+    e13 = ws[14:21]
+    coef = ws[21:30]
+    roots = ws[30:39]
+    D = ws[39:120].reshape((9, 9))
+    pts = ws[120:130]
+    newp = ws[130:140]
+    q2 = ws[140:142]
+    q3 = ws[142:144]
+    x = ws[144:147]
+    resid = ws[147:147 + MAX_ROOTS]
     if tmpl == 0:  # 21: i, j on one robot, l on the other
         _pair(True, ki, bi, kj, bj, e12)
         _pair(False, kj, bj, kl, bl, e23)
         _pair(False, ki, bi, kl, bl, e13)
         dij = ki - kj
         wij = bi - bj
-        c = _octic.octic_21(_dot(wij, wij), _dot(dij, dij), _dot(bj, kl), _dot(kj, bl), _dot(kl, kl),
+        w12 = _dot(wij, wij)
+        d12 = _dot(dij, dij)
+        c = _octic.octic_21(w12, d12, _dot(bj, kl), _dot(kj, bl), _dot(kl, kl),
                             _dot(kj, kj), _dot(bi, kl), _dot(ki, bl), _dot(ki, ki))
         lb_ij = np.sqrt(_dot(kl, kl)) if use_filter else 0.0            # eq (3.25)
         lb_l = np.sqrt(max(_dot(ki, ki), _dot(kj, kj))) if use_filter else 0.0
@@ -209,55 +240,76 @@ def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out):
         wij = bi - bj
         wjl = bj - bl
         wil = bi - bl
-        c = _octic.octic_30(_dot(wij, wij), _dot(wjl, wjl), _dot(wil, wil), _dot(dij, dij), _dot(djl, djl),
-                            _dot(dil, dil))
+        w12 = _dot(wij, wij)
+        d12 = _dot(dij, dij)
+        c = _octic.octic_30(w12, _dot(wjl, wjl), _dot(wil, wil), d12, _dot(djl, djl), _dot(dil, dil))
         lb_ij = 0.0
         lb_l = 0.0
     for k in range(9):
         coef[k] = c[k]
     # scale-free tolerances: the problem's length scale
     L = np.sqrt(max(abs(e12[5]), abs(e23[5]), abs(e13[5]), 1e-300))
-    hi = _root_bound(coef) * (1.0 + 1e-9) + 1e-300
+    # law of sines in the triangle (camera, marker i, marker j): γ_i ≤ ‖k_i − k_j‖ / sin θ_ij;
+    # Fujiwara's bound on the octic's roots when the bearings are (anti)parallel
+    sin2 = w12 * (1.0 - 0.25 * w12)
+    hi = np.sqrt(d12 / sin2) if sin2 > 1e-12 else _root_bound(coef)
+    hi = hi * (1.0 + 1e-7) + 1e-300
     lo = max(lb_ij, 1e-12 * L)
-    roots = np.empty(9)
-    nr = _real_roots(coef, lo, hi, roots)
-    q2 = np.empty(2)
-    q3 = np.empty(2)
-    x = np.empty(3)
+    if tmpl == 0:
+        nr = _real_roots_ws(coef, lo, hi, roots, D, pts, newp, 1e-8)
+    else:
+        # P3P: the octic has only even powers (γ → −γ solves it too), a quartic in u = γ₁²
+        cu = coef[0:5]
+        for k in range(5):
+            cu[k] = c[2 * k]
+        nr = _real_roots_ws(cu, lo * lo, hi * hi, roots, D, pts, newp, 1e-8)
+        for r in range(nr):
+            roots[r] = np.sqrt(roots[r])
     n = 0
     for r in range(nr):
         x1 = roots[r]
-        # γ₂ from the equation linking it to γ₁, γ₃ from the one linking γ₃ to γ₁
+        # γ₂ from the equation linking it to γ₁, γ₃ from the one linking γ₃ to γ₁; the pairs
+        # that (nearly) satisfy the third equation are polished — near-double roots of the
+        # octic can make two pairs almost equally good, so all close ones are tried
         n2 = _quad_roots(e12[1], e12[2] * x1 + e12[4], e12[0] * x1 * x1 + e12[3] * x1 + e12[5], q2)
         n3 = _quad_roots(e13[1], e13[2] * x1 + e13[4], e13[0] * x1 * x1 + e13[3] * x1 + e13[5], q3)
         best = np.inf
-        b2 = 0.0
-        b3 = 0.0
         for a in range(n2):
             for b in range(n3):
-                if q2[a] <= 0.0 or q3[b] <= 0.0:
-                    continue
-                res = abs(_ev(e23, q2[a], q3[b]))
-                if res < best:
-                    best, b2, b3 = res, q2[a], q3[b]
+                if q2[a] > 0.0 and q3[b] > 0.0:
+                    best = min(best, abs(_ev(e23, q2[a], q3[b])))
         if best == np.inf:
             continue
-        x[0], x[1], x[2] = x1, b2, b3
-        res = _solve3(e12, e23, e13, x)
-        if not (res <= 1e-6 * L * L):
-            continue
-        if x[0] < lb_ij * (1 - 1e-9) or x[1] < lb_ij * (1 - 1e-9) or x[2] < lb_l * (1 - 1e-9):
-            continue
-        if x[0] <= 0 or x[1] <= 0 or x[2] <= 0:
-            continue
-        dup = False
-        for m in range(n):
-            if abs(out[m, 0] - x[0]) + abs(out[m, 1] - x[1]) + abs(out[m, 2] - x[2]) <= 1e-10 * L:
-                dup = True
-        if dup:
-            continue
-        out[n, 0], out[n, 1], out[n, 2] = x[0], x[1], x[2]
-        n += 1
+        for a in range(n2):
+            for b in range(n3):
+                if not (q2[a] > 0.0 and q3[b] > 0.0):
+                    continue
+                sc = x1 * x1 + q2[a] * q2[a] + q3[b] * q3[b]
+                res = abs(_ev(e23, q2[a], q3[b]))
+                if res > best and res > 1e-3 * sc:
+                    continue
+                x[0], x[1], x[2] = x1, q2[a], q3[b]
+                res = _solve3(e12, e23, e13, x)
+                if not (res <= 1e-10 * sc):
+                    continue
+                if x[0] < lb_ij * (1 - 1e-9) or x[1] < lb_ij * (1 - 1e-9) or x[2] < lb_l * (1 - 1e-9):
+                    continue
+                if x[0] <= 0 or x[1] <= 0 or x[2] <= 0:
+                    continue
+                dup = -1
+                for m in range(n):
+                    if abs(out[m, 0] - x[0]) + abs(out[m, 1] - x[1]) + abs(out[m, 2] - x[2]) <= 1e-9 * np.sqrt(sc):
+                        dup = m
+                if dup >= 0:   # the same solution from another start: keep the better polished one
+                    if res < resid[dup]:
+                        out[dup, 0], out[dup, 1], out[dup, 2] = x[0], x[1], x[2]
+                        resid[dup] = res
+                    continue
+                if n >= out.shape[0]:
+                    continue
+                out[n, 0], out[n, 1], out[n, 2] = x[0], x[1], x[2]
+                resid[n] = res
+                n += 1
     return n
 
 
@@ -266,40 +318,41 @@ def _error37(R, t, kk, uv, on_q, Kp, Kq):
     """Eq (3.7): Σ squared pixel residuals over all markers; inf when a marker falls behind
     the camera that sees it."""
     err = 0.0
-    X = np.empty(3)
     for m in range(kk.shape[0]):
         k = kk[m]
         if on_q[m]:   # seen by p at Rᵀ(q − t)
-            for a in range(3):
-                X[a] = R[0, a] * (k[0] - t[0]) + R[1, a] * (k[1] - t[1]) + R[2, a] * (k[2] - t[2])
+            d0, d1, d2 = k[0] - t[0], k[1] - t[1], k[2] - t[2]
+            x0 = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
+            x1 = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+            x2 = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
             K = Kp
         else:         # seen by q at R p + t
-            for a in range(3):
-                X[a] = R[a, 0] * k[0] + R[a, 1] * k[1] + R[a, 2] * k[2] + t[a]
+            x0 = R[0, 0] * k[0] + R[0, 1] * k[1] + R[0, 2] * k[2] + t[0]
+            x1 = R[1, 0] * k[0] + R[1, 1] * k[1] + R[1, 2] * k[2] + t[1]
+            x2 = R[2, 0] * k[0] + R[2, 1] * k[1] + R[2, 2] * k[2] + t[2]
             K = Kq
-        if not X[2] > 0.0:
+        if not x2 > 0.0:
             return np.inf
-        u = (K[0, 0] * X[0] + K[0, 1] * X[1] + K[0, 2] * X[2]) / X[2]
-        v = (K[1, 1] * X[1] + K[1, 2] * X[2]) / X[2]
+        u = (K[0, 0] * x0 + K[0, 1] * x1 + K[0, 2] * x2) / x2
+        v = (K[1, 1] * x1 + K[1, 2] * x2) / x2
         err += (u - uv[m, 0]) ** 2 + (v - uv[m, 1]) ** 2
     return err
 
 
 @numba.njit(cache=True)
-def _solve_one(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout):
-    """All candidates of one problem, sorted by eq (3.7), duplicates removed; returns count."""
-    ranges = np.empty((MAX_ROOTS, 3))
-    P = np.empty((3, 3))
-    Q = np.empty((3, 3))
-    R = np.empty((3, 3))
-    t = np.empty(3)
+def _solve_one_ws(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout, ws, ranges, mats):
+    """All candidates of one problem, sorted by eq (3.7), duplicates removed; returns count.
+    ``ws``, ``ranges``, ``mats`` are work arrays (see :func:`_solve_batch_kernel`)."""
+    P, Q, R, T = mats[0], mats[1], mats[2], mats[3]
+    t = T[0]
+    aws = mats[4:8]
     n = 0
     scale = 0.0
     for m in range(kk.shape[0]):
         scale = max(scale, np.sqrt(_dot(kk[m], kk[m])))
     for r in range(tri.shape[0]):
         tmpl, i, j, l = tri[r, 0], tri[r, 1], tri[r, 2], tri[r, 3]
-        nr = _triple_ranges(tmpl, kk[i], bb[i], kk[j], bb[j], kk[l], bb[l], use_filter, ranges)
+        nr = _triple_ranges(tmpl, kk[i], bb[i], kk[j], bb[j], kk[l], bb[l], use_filter, ranges, ws)
         for s in range(nr):
             idx = (i, j, l)
             for a in range(3):
@@ -311,7 +364,7 @@ def _solve_one(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout):
                     else:            # in {p}: known; in {q}: range · bearing
                         P[a, c] = kk[m, c]
                         Q[a, c] = ranges[s, a] * bb[m, c]
-            if _arun(P, Q, R, t) < 1e-10:   # collinear reconstruction: rotation undetermined
+            if _arun3(P, Q, R, t, aws) < 1e-10:   # collinear reconstruction: rotation undetermined
                 continue
             err = _error37(R, t, kk, uv, on_q, Kp, Kq)
             if not np.isfinite(err):
@@ -356,36 +409,113 @@ def _solve_one(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout):
 
 
 @numba.njit(cache=True)
-def _solve_many(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout, count):
-    for i in range(kk.shape[0]):
-        count[i] = _solve_one(kk[i], bb[i], uv[i], on_q, tri, Kp[i], Kq[i], use_filter, Rout[i], tout[i],
-                              eout[i])
+def _bearing(K, u, v, out):
+    """Eq (3.8): the unit vector K⁻¹[u, v, 1]ᵀ / ‖·‖ (K upper triangular)."""
+    y = (v - K[1, 2]) / K[1, 1]
+    x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    n = np.sqrt(x * x + y * y + 1.0)
+    out[0], out[1], out[2] = x / n, y / n, 1.0 / n
+
+
+@numba.njit(cache=True)
+def _degenerate(kk, bb, n_q):
+    """0, or 1 when two markers of one robot coincide, 2 when two of one camera's bearings do."""
+    n = kk.shape[0]
+    scale = 0.0
+    for m in range(n):
+        for c in range(3):
+            scale = max(scale, abs(kk[m, c]))
+    for m in range(n):
+        for l in range(m + 1, n):
+            if (m < n_q) != (l < n_q):
+                continue
+            d = 0.0
+            w = 0.0
+            for c in range(3):
+                d += (kk[m, c] - kk[l, c]) ** 2
+                w += (bb[m, c] - bb[l, c]) ** 2
+            if d <= (1e-9 * scale) ** 2:
+                return 1
+            if w <= 1e-14:
+                return 2
+    return 0
+
+
+@numba.njit(cache=True)
+def _solve_batch_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout, tout, eout, count):
+    """Bearings (eq 3.8), degeneracy check and all candidates for every problem. Leading axes of
+    length 1 broadcast. count[i] = −1 / −2 flags degenerate problem i (see :func:`_degenerate`)."""
+    N = count.shape[0]
+    n_q, n_p = pts_q.shape[1], pts_p.shape[1]
+    n = n_q + n_p
+    kk = np.empty((n, 3))
+    bb = np.empty((n, 3))
+    uv = np.empty((n, 2))
+    on_q = np.empty(n, dtype=np.bool_)
+    for m in range(n):
+        on_q[m] = m < n_q
+    ws = np.empty(WS_SIZE)
+    ranges = np.empty((MAX_ROOTS, 3))
+    mats = np.empty((8, 3, 3))
+    M = eout.shape[1]
+    for i in range(N):
+        iq = i if pts_q.shape[0] > 1 else 0
+        ip = i if pts_p.shape[0] > 1 else 0
+        iu = i if uv_p.shape[0] > 1 else 0
+        iv = i if uv_q.shape[0] > 1 else 0
+        Kpi = Kp[i if Kp.shape[0] > 1 else 0]
+        Kqi = Kq[i if Kq.shape[0] > 1 else 0]
+        for m in range(n_q):
+            for c in range(3):
+                kk[m, c] = pts_q[iq, m, c]
+            uv[m, 0], uv[m, 1] = uv_p[iu, m, 0], uv_p[iu, m, 1]
+            _bearing(Kpi, uv[m, 0], uv[m, 1], bb[m])
+        for m in range(n_p):
+            for c in range(3):
+                kk[n_q + m, c] = pts_p[ip, m, c]
+            uv[n_q + m, 0], uv[n_q + m, 1] = uv_q[iv, m, 0], uv_q[iv, m, 1]
+            _bearing(Kqi, uv[n_q + m, 0], uv[n_q + m, 1], bb[n_q + m])
+        bad = _degenerate(kk, bb, n_q)
+        k = -bad if bad else _solve_one_ws(kk, bb, uv, on_q, tri, Kpi, Kqi, use_filter, Rout[i], tout[i], eout[i],
+                                           ws, ranges, mats)
+        count[i] = k
+        for j in range(max(k, 0), M):
+            eout[i, j] = np.inf
+            for a in range(3):
+                tout[i, j, a] = np.nan
+                for b in range(3):
+                    Rout[i, j, a, b] = np.nan
 
 
 # ----------------------------------------------------------------------------------------------
 # validation and public entry points
 
+_DEGENERATE = {1: "two markers of one robot coincide", 2: "two markers project to the same pixel (coincident bearings)"}
 
-def _as_points(a, name, batch):
+
+def _points(a, name, batch):
     a = np.asarray(a, dtype=float)
-    want = 3 if batch else 2
-    if a.ndim not in (want - 1, want) or a.shape[-1] != 3:
+    if a.shape[-1:] != (3,) or a.ndim not in ((2, 3) if batch else (2,)):
         raise ValueError(f"{name} must have shape (n, 3){' or (N, n, 3)' if batch else ''}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite")
     return a
 
 
-def _check_distinct(pts, name):
-    """Coincident markers (within a frame) make the distance equations degenerate."""
-    n = pts.shape[-2]
-    if n < 2:
-        return
-    d = np.linalg.norm(pts[..., :, None, :] - pts[..., None, :, :], axis=-1)
-    scale = max(np.abs(pts).max(), 1e-300)
-    iu = np.triu_indices(n, 1)
-    if np.any(d[..., iu[0], iu[1]] <= 1e-9 * scale):
-        raise ValueError(f"{name}: two markers coincide")
+def _pixels(uv, n, name, batch):
+    uv = np.asarray(uv, dtype=float)
+    if uv.shape[-1:] != (2,) or uv.ndim not in ((2, 3) if batch else (2,)) or uv.shape[-2] != n:
+        raise ValueError(f"{name} must have shape ({n}, 2){f' or (N, {n}, 2)' if batch else ''}, got {uv.shape}")
+    if not np.isfinite(uv).all():
+        raise ValueError(f"{name} must be finite (a marker that was not detected should be left out)")
+    return uv
+
+
+def _intrinsics(K, name, batch):
+    K = np.asarray(K, dtype=float)
+    if batch and K.ndim == 3:
+        return np.stack([check_intrinsics(k, name) for k in K])
+    return check_intrinsics(K, name)
 
 
 def _check_not_collinear(pts, name):
@@ -397,91 +527,69 @@ def _check_not_collinear(pts, name):
         raise ValueError(f"{name}: the markers are collinear, the pose about their line is undetermined")
 
 
-def _check_pixels(uv, n, name, batch):
-    uv = np.asarray(uv, dtype=float)
-    if uv.shape[-1:] != (2,) or uv.shape[-2] != n or uv.ndim not in ((2, 3) if batch else (2,)):
-        raise ValueError(f"{name} must have shape ({n}, 2){f' or (N, {n}, 2)' if batch else ''}, got {uv.shape}")
-    if not np.all(np.isfinite(uv)):
-        raise ValueError(f"{name} must be finite (a marker that was not detected should be left out)")
-    return uv
-
-
-def _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch):
-    pts_q = _as_points(pts_q, "pts_q", batch)
-    pts_p = _as_points(pts_p, "pts_p", batch)
+def _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch):
+    pts_q = _points(pts_q, "pts_q", batch)
+    pts_p = _points(pts_p, "pts_p", batch)
     n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
-    uv_p = _check_pixels(uv_p, n_q, "uv_p", batch)
-    uv_q = _check_pixels(uv_q, n_p, "uv_q", batch)
-    K_p = np.asarray(K_p, float)
-    K_q = np.asarray(K_q, float)
-    if batch and K_p.ndim == 3:
-        K_p = np.stack([check_intrinsics(k, "K_p") for k in K_p])
-    else:
-        K_p = check_intrinsics(K_p, "K_p")
-    if batch and K_q.ndim == 3:
-        K_q = np.stack([check_intrinsics(k, "K_q") for k in K_q])
-    else:
-        K_q = check_intrinsics(K_q, "K_q")
+    uv_p = _pixels(uv_p, n_q, "uv_p", batch)
+    uv_q = _pixels(uv_q, n_p, "uv_q", batch)
+    K_p = _intrinsics(K_p, "K_p", batch)
+    K_q = _intrinsics(K_q, "K_q", batch)
     if n_q + n_p < 3:
         raise ValueError(f"need at least 3 markers in all (n_q + n_p), got {n_q} + {n_p}")
-    _check_distinct(pts_q, "pts_q")
-    _check_distinct(pts_p, "pts_p")
     if n_p == 0:
         _check_not_collinear(pts_q, "pts_q")
     if n_q == 0:
         _check_not_collinear(pts_p, "pts_p")
-    b_p = bearings(uv_p, K_p) if K_p.ndim == 2 else _bearings_batch(uv_p, K_p)
-    b_q = bearings(uv_q, K_q) if K_q.ndim == 2 else _bearings_batch(uv_q, K_q)
-    for b, name in ((b_p, "uv_p"), (b_q, "uv_q")):
-        if b.shape[-2] >= 2:
-            cos = np.einsum("...ik,...jk->...ij", b, b)
-            iu = np.triu_indices(b.shape[-2], 1)
-            if np.any(cos[..., iu[0], iu[1]] >= 1 - 1e-14):
-                raise ValueError(f"{name}: two markers project to the same pixel (coincident bearings)")
-    return pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q
+    return pts_q, pts_p, uv_p, uv_q, K_p, K_q
 
 
-def _bearings_batch(uv, K):
-    return np.stack([bearings(u, k) for u, k in zip(uv, K)])
+_TRIPLES: dict = {}
 
 
-def _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, N):
-    def bc(a, n):
-        return np.broadcast_to(a, (N, n, a.shape[-1]))
+def _triples_cached(n_q, n_p, max_triples):
+    key = (n_q, n_p, max_triples)
+    if key not in _TRIPLES:
+        _TRIPLES[key] = triples(n_q, n_p, max_triples)
+    return _TRIPLES[key]
+
+
+def _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, N, root_filter, max_triples):
+    def lead(a, nd):
+        return np.ascontiguousarray(a if a.ndim == nd else a[None])
     n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
-    kk = np.ascontiguousarray(np.concatenate([bc(pts_q, n_q), bc(pts_p, n_p)], axis=1))
-    bb = np.ascontiguousarray(np.concatenate([bc(b_p, n_q), bc(b_q, n_p)], axis=1))
-    uv = np.ascontiguousarray(np.concatenate([bc(uv_p, n_q), bc(uv_q, n_p)], axis=1))
-    on_q = np.arange(n_q + n_p) < n_q
-    return kk, bb, uv, on_q
+    tri = _triples_cached(n_q, n_p, max_triples)
+    M = MAX_ROOTS * len(tri)
+    R = np.empty((N, M, 3, 3))
+    t = np.empty((N, M, 3))
+    err = np.empty((N, M))
+    count = np.empty(N, dtype=np.int64)
+    _solve_batch_kernel(lead(pts_q, 3), lead(pts_p, 3), lead(uv_p, 3), lead(uv_q, 3), lead(K_p, 3), lead(K_q, 3), tri,
+                        bool(root_filter), R, t, err, count)
+    bad = np.flatnonzero(count < 0)
+    if bad.size:
+        i = int(bad[0])
+        where = f" (problem {i})" if N > 1 else ""
+        raise ValueError(f"degenerate input{where}: {_DEGENERATE[int(-count[i])]}")
+    return R, t, err, count
 
 
 def solve_batch(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True,
                 max_triples: int | None = None) -> BatchSolution:
-    """Solve N problems with the same marker split at once (compiled loop).
+    """Solve N problems with the same marker split at once (one compiled loop).
 
     Shapes as :func:`solve` with an optional leading N on every argument (markers and
-    intrinsics may be shared). Problems without a valid root get ``count == 0``; nothing raises
-    for them. Candidates of each problem are sorted by eq (3.7).
+    intrinsics may be shared by all problems). Problems without a valid root get ``count == 0``;
+    degenerate input raises ``ValueError`` naming the first bad problem. Candidates of each
+    problem are sorted by eq (3.7).
     """
-    pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q = _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=True)
+    pts_q, pts_p, uv_p, uv_q, K_p, K_q = _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=True)
     lead = [a.shape[0] for a in (pts_q, pts_p, uv_p, uv_q) if a.ndim == 3]
     lead += [k.shape[0] for k in (K_p, K_q) if k.ndim == 3]
     N = lead[0] if lead else 1
     if any(n != N for n in lead):
         raise ValueError(f"batch sizes differ: {lead}")
-    n_q, n_p = pts_q.shape[-2], pts_p.shape[-2]
-    tri = triples(n_q, n_p, max_triples)
-    kk, bb, uv, on_q = _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, N)
-    Kp = np.ascontiguousarray(np.broadcast_to(K_p, (N, 3, 3)))
-    Kq = np.ascontiguousarray(np.broadcast_to(K_q, (N, 3, 3)))
-    M = MAX_ROOTS * len(tri)
-    R = np.full((N, M, 3, 3), np.nan)
-    t = np.full((N, M, 3), np.nan)
-    err = np.full((N, M), np.inf)
-    count = np.zeros(N, dtype=np.int64)
-    _solve_many(kk, bb, uv, on_q, tri, Kp, Kq, bool(root_filter), R, t, err, count)
-    return BatchSolution(R, t, err, count)
+    return BatchSolution(*_run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, N, root_filter, max_triples))
 
 
 def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refine: bool = False,
@@ -507,22 +615,19 @@ def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refin
     coincident or collinear markers, coincident pixels, fewer than three markers) and
     :class:`NoValidRootError` when no root survives.
     """
-    pts_q, pts_p, uv_p, uv_q, K_p, K_q, b_p, b_q = _prepare(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
-    n = pts_q.shape[0] + pts_p.shape[0]
     if method not in ("auto", "triples", "essential"):
         raise ValueError(f"method must be 'auto', 'triples' or 'essential', got {method!r}")
-    if method == "essential" or (method == "auto" and n >= 8):
+    pts_q, pts_p, uv_p, uv_q, K_p, K_q = _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
+    n_q, n_p = pts_q.shape[0], pts_p.shape[0]
+    if method == "essential" or (method == "auto" and n_q + n_p >= 8):
+        R, t, err, count = _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, 1, root_filter, 1)  # checks only
         cands = solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q)
     else:
-        tri = triples(pts_q.shape[0], pts_p.shape[0])
-        kk, bb, uv, on_q = _stack(pts_q, pts_p, b_p, b_q, uv_p, uv_q, 1)
-        M = MAX_ROOTS * len(tri)
-        R, t, err = np.full((M, 3, 3), np.nan), np.full((M, 3), np.nan), np.full(M, np.inf)
-        k = _solve_one(kk[0], bb[0], uv[0], on_q, tri, K_p, K_q, bool(root_filter), R, t, err)
-        cands = [Candidate(R[i].copy(), t[i].copy(), float(err[i])) for i in range(k)]
+        R, t, err, count = _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, 1, root_filter, None)
+        cands = [Candidate(R[0, i], t[0, i], float(err[0, i])) for i in range(count[0])]
     if not cands:
         raise NoValidRootError(f"no real root passes the root filter (eq 3.25) with every marker in front of "
-                               f"its camera (split {split_name(pts_q.shape[0], pts_p.shape[0])})")
+                               f"its camera (split {split_name(n_q, n_p)})")
     if refine:
         top = [_refine(c, pts_q, pts_p, uv_p, uv_q, K_p, K_q) for c in cands[:3]]
         cands = sorted(top, key=lambda c: c.error) + cands[3:]
