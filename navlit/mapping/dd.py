@@ -10,9 +10,11 @@ the disagreeing slaves along the projected subgradient:
 ``delta_if += alpha_t (x_i^f - mean_{g in n(i)} x_i^g)``, which keeps the constraint. Edges whose
 slaves agree get zero update: the work goes where the factors disagree.
 
-Primal map: cells whose slaves agree take the agreed value; the others (eq 2.26) take the
-majority of their slaves' votes (with the zero-sum multipliers of this formulation eq (2.26)'s
-``argmax sum_f mu_if`` is degenerate, so we use the votes).
+Primal map: cells whose slaves agree take the agreed value; the others are decided "from the
+messages" (eq 2.26). With the zero-sum multipliers of this formulation eq (2.26)'s literal
+``argmax sum_f mu_if`` is degenerate, so we use the messages through the slaves' min-marginals:
+``x_i = [sum_{f in n(i)} (min_{x^f: x_i = 1} - min_{x^f: x_i = 0}) < 0]`` (``primal="min_marginals"``,
+one max-product pass of the pattern kernel), or the slaves' majority vote (``primal="vote"``).
 
 Step sizes (Fig 2.2): ``"constant"`` (``alpha``; the thesis used 50 with the PCSM),
 ``"sqrt"`` (``alpha / sqrt(1 + t)``) and ``"polyak"`` (``(E_best - g_t) / ||s_t||^2``).
@@ -23,13 +25,14 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .factors import _slave_factor, energy, factor_tables
+from .factors import _mp_factor, _slave_factor, energy, factor_tables
 from .graph import check_graph
 from .result import CpuClock, MapResult
 
-__all__ = ["dual_decomposition", "STEPS"]
+__all__ = ["dual_decomposition", "STEPS", "PRIMALS"]
 
 STEPS = ("constant", "sqrt", "polyak")
+PRIMALS = ("min_marginals", "vote")
 
 
 @numba.njit(cache=True)
@@ -48,6 +51,25 @@ def _solve_slaves(ptr, cells, thf, thn, delta, xs, votes):
 
 
 @numba.njit(cache=True)
+def _min_marginal_beliefs(ptr, cells, thf, thn, delta, belief, maxlen):
+    """``belief[i] = sum_{f in n(i)} [min_{x^f: x_i=1} - min_{x^f: x_i=0}] (theta_f + sum_j delta_jf x_j)``:
+    each slave's min-marginal difference for cell i (the max-product messages of
+    :func:`navlit.mapping.factors._mp_factor` with the multipliers as incoming messages, plus the
+    cell's own multiplier), summed over the cell's slaves."""
+    out = np.empty(maxlen)
+    g = np.empty(maxlen)
+    cgt = np.empty(maxlen)
+    pm = np.empty(maxlen)
+    belief[:] = 0.0
+    for f in range(ptr.shape[0] - 1):
+        s = ptr[f]
+        n = ptr[f + 1] - s
+        _mp_factor(delta[s:s + n], thf[s:s + n], thn[f], n, out, g, cgt, pm)
+        for k in range(n):
+            belief[cells[s + k]] += out[k] + delta[s + k]
+
+
+@numba.njit(cache=True)
 def _subgradient_norm2(cells, xs, mean):
     s = 0.0
     for e in range(cells.shape[0]):
@@ -63,7 +85,8 @@ def _step(cells, xs, mean, delta, alpha):
 
 
 def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 50.0, max_iters: int = 200,
-                       cpu_budget_s: float | None = None, name: str | None = None) -> MapResult:
+                       cpu_budget_s: float | None = None, primal: str = "min_marginals",
+                       name: str | None = None) -> MapResult:
     """Subgradient DD (Alg 2). The trace holds the primal energy of the current map (``energy``),
     the best so far (``best_energy``), and the dual value (``dual``: a lower bound on every energy)."""
     graph = check_graph(graph)
@@ -73,7 +96,11 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
         raise ValueError(f"alpha must be a positive step size, got {alpha!r}")
     if int(max_iters) < 1:
         raise ValueError(f"max_iters must be >= 1, got {max_iters!r}")
+    if primal not in PRIMALS:
+        raise ValueError(f"primal must be one of {PRIMALS}, got {primal!r}")
     tables = factor_tables(graph, model)
+    maxlen = int(graph.factor_sizes.max())
+    belief = np.zeros(graph.n_cells)
     ptr, cells, thf, thn = graph.factor_ptr, graph.cell_index, tables.theta_first, tables.theta_none
     deg = graph.degree.astype(np.float64)
     seen = deg > 0
@@ -87,8 +114,12 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
         with clock:
             dual = _solve_slaves(ptr, cells, thf, thn, delta, xs, votes)
             mean = np.divide(votes, deg, out=np.zeros_like(votes), where=seen)
+            split = (mean > 0) & (mean < 1)
+            disagree = int(np.count_nonzero(split))
             x = mean > 0.5
-            disagree = int(np.count_nonzero((mean > 0) & (mean < 1)))
+            if primal == "min_marginals" and disagree:
+                _min_marginal_beliefs(ptr, cells, thf, thn, delta, belief, maxlen)
+                x = np.where(split, belief < 0, x)
             if step == "polyak":
                 e_now = energy(graph, tables, x)  # the Polyak step needs the primal energy
         if step != "polyak":
@@ -115,5 +146,5 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
             break
     label = name or f"DD ({step}, alpha={alpha:g})"
     return MapResult(label, best_x.reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()}, None,
-                     {"step": step, "alpha": alpha, "iterations": len(trace["cpu_s"]), "best_dual": best_dual,
+                     {"step": step, "alpha": alpha, "primal": primal, "iterations": len(trace["cpu_s"]), "best_dual": best_dual,
                       "gap": best_e - best_dual, "multipliers": delta})

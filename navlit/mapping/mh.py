@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .factors import energy, factor_tables
+from .factors import _factor_energies, energy, factor_tables
 from .graph import check_graph
 from .result import CpuClock, MapResult
 
@@ -37,10 +37,15 @@ def _first_positions(ptr, cells, x, first):
 
 
 @numba.njit(cache=True)
-def _mh_chain(n_steps, x, first, ptr, cells, thf, thn, cell_ptr, cell_edges, edge_factor,
+def _mh_chain(n_steps, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos,
               heat, p_heat, n_cells, maxdeg, temperature):
-    """Run ``n_steps`` proposals in place; returns (energy change, accepted count)."""
+    """Run ``n_steps`` proposals in place; returns (energy change, accepted count).
+
+    ``first[f]``: position of factor f's first occupied cell (its length if none); ``ef[f]``: its
+    energy. ``cell_factor`` / ``cell_pos``: for each edge in cell order, its factor and position.
+    """
     newfirst = np.empty(maxdeg, np.int64)
+    newe = np.empty(maxdeg)
     total = 0.0
     accepted = 0
     n_heat = heat.shape[0]
@@ -58,17 +63,16 @@ def _mh_chain(n_steps, x, first, ptr, cells, thf, thn, cell_ptr, cell_edges, edg
         dE = 0.0
         to_occ = x[i] == 0
         for t in range(deg):
-            e = cell_edges[e0 + t]
-            f = edge_factor[e]
-            s = ptr[f]
-            n = ptr[f + 1] - s
-            p = e - s
+            f = cell_factor[e0 + t]
+            p = cell_pos[e0 + t]
             cur = first[f]
             nf = cur
             if to_occ:
                 if p < cur:
                     nf = p
             elif p == cur:
+                s = ptr[f]
+                n = ptr[f + 1] - s
                 nf = n
                 for q in range(p + 1, n):
                     if x[cells[s + q]]:
@@ -76,16 +80,20 @@ def _mh_chain(n_steps, x, first, ptr, cells, thf, thn, cell_ptr, cell_edges, edg
                         break
             newfirst[t] = nf
             if nf != cur:
-                old_e = thf[s + cur] if cur < n else thn[f]
-                new_e = thf[s + nf] if nf < n else thn[f]
-                dE += new_e - old_e
+                s = ptr[f]
+                new_e = thf[s + nf] if nf < ptr[f + 1] - s else thn[f]
+                newe[t] = new_e
+                dE += new_e - ef[f]
         # Metropolis acceptance, eq (2.16)/(2.18): accept if a >= 1 or a >= q
         if dE <= 0.0 or np.random.random() < np.exp(-dE / temperature):
             x[i] ^= 1
             accepted += 1
             total += dE
             for t in range(deg):
-                first[edge_factor[cell_edges[e0 + t]]] = newfirst[t]
+                f = cell_factor[e0 + t]
+                if newfirst[t] != first[f]:
+                    first[f] = newfirst[t]
+                    ef[f] = newe[t]
     return total, accepted
 
 
@@ -120,6 +128,11 @@ def metropolis_hastings(graph, model, *, heat_map: bool = False, heat_bias: floa
     x = (rng.random(N) < 0.5).astype(np.uint8) if init == "random" else np.zeros(N, np.uint8)
     first = np.empty(graph.n_factors, np.int64)
     _first_positions(graph.factor_ptr, graph.cell_index, x, first)
+    ef = np.empty(graph.n_factors)
+    _factor_energies(graph.factor_ptr, graph.cell_index, tables.theta_first, tables.theta_none, x, ef)
+    # each cell's edges with their factor and position, stored contiguously (one pass per proposal)
+    cell_factor = graph.edge_factor[graph.cell_edges]
+    cell_pos = (graph.cell_edges - graph.factor_ptr[cell_factor]).astype(np.int32)
     heat = np.unique(graph.hit_cells).astype(np.int64) if heat_map else np.zeros(0, np.int64)
     p_heat = heat_bias / (1.0 + heat_bias)
     chunk = int(chunk or max(10_000, N))
@@ -135,8 +148,8 @@ def metropolis_hastings(graph, model, *, heat_map: bool = False, heat_bias: floa
         if steps <= 0:
             break
         with clock:
-            dE, acc = _mh_chain(steps, x, first, graph.factor_ptr, graph.cell_index, tables.theta_first,
-                                tables.theta_none, graph.cell_ptr, graph.cell_edges, graph.edge_factor,
+            dE, acc = _mh_chain(steps, x, first, ef, graph.factor_ptr, graph.cell_index, tables.theta_first,
+                                tables.theta_none, graph.cell_ptr, cell_factor, cell_pos,
                                 heat, p_heat, N, maxdeg, float(temperature))
         done += steps
         acc_total += acc

@@ -1,0 +1,180 @@
+"""Chapter 2 mapping: ray casting, BP message throughput against PGMax, and CPU seconds to reach
+the energy Metropolis–Hastings (with heat map) reaches in 100 CPU-s, all on the cave run
+(150 s wander, 270,000 rays, 0.18 m cells, 8 m range).
+
+PGMax (optional peer: ``pip install --no-deps pgmax==0.6.1`` next to jax) runs sum-product BP on the
+same ray factors, each encoded as an OR factor over the cells before the hit cell feeding an
+auxiliary variable, plus a 2x2 factor between the auxiliary variable and the hit cell (a max-range
+ray: an OR over all its cells and a unary factor on the auxiliary). Both run flooding sweeps with
+damping 0.5; edge updates count the ray graph's edges once per sweep, per CPU second of the process
+(all its threads: XLA may use both cores, navlit uses one).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import types
+
+import numpy as np
+
+from . import timeit
+
+PGMAX_SUBSAMPLE = 10  # PGMax gets every 10th ray of the cave run (building its graph is slow)
+
+
+def _pgmax_graph(graph, model):
+    """PGMax factor graph of the PCSM ray factors (see module docstring)."""
+    import jax
+
+    if not hasattr(jax.lib, "xla_bridge"):  # PGMax 0.6.1 calls a function jax 0.4.30+ moved
+        import jax.extend
+
+        jax.lib.xla_bridge = types.SimpleNamespace(get_backend=jax.extend.backend.get_backend)
+    from pgmax import fgraph, fgroup, vgroup
+
+    cells = vgroup.NDVarArray(num_states=2, shape=(graph.n_cells,))
+    aux = vgroup.NDVarArray(num_states=2, shape=(graph.n_factors,))
+    fg = fgraph.FactorGraph(variable_groups=[cells, aux])
+    ors, pairs, hit_unary, aux_unary = [], [], [], []
+    ptr, ci = graph.factor_ptr, graph.cell_index
+    for f in range(graph.n_factors):
+        cs = ci[ptr[f]:ptr[f + 1]]
+        if graph.hit[f] and cs.size == 1:
+            hit_unary.append([cells[int(cs[0])]])
+        elif graph.hit[f]:
+            ors.append([cells[int(c)] for c in cs[:-1]] + [aux[f]])
+            pairs.append([aux[f], cells[int(cs[-1])]])
+        else:
+            ors.append([cells[int(c)] for c in cs] + [aux[f]])
+            aux_unary.append([aux[f]])
+    m = model
+    fg.add_factors(fgroup.ORFactorGroup(variables_for_factors=ors))
+    cfg2 = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])  # (aux = any earlier cell occupied, hit cell)
+    fg.add_factors(fgroup.EnumFactorGroup(variables_for_factors=pairs, factor_configs=cfg2,
+                                          log_potentials=-np.array([m.theta_free, m.theta_hit, m.theta_other, m.theta_other])))
+    cfg1 = np.array([[0], [1]])
+    if hit_unary:
+        fg.add_factors(fgroup.EnumFactorGroup(variables_for_factors=hit_unary, factor_configs=cfg1,
+                                              log_potentials=-np.array([m.theta_free, m.theta_hit])))
+    if aux_unary:
+        fg.add_factors(fgroup.EnumFactorGroup(variables_for_factors=aux_unary, factor_configs=cfg1,
+                                              log_potentials=-np.array([m.theta_hit, m.theta_other])))
+    return fg, cells
+
+
+def _pgmax_rate(graph, model, n_iters):
+    """(edge updates per CPU second, per wall second, marginals P(x=1)) of PGMax flooding BP."""
+    import jax
+    from pgmax import infer
+
+    fg, cells = _pgmax_graph(graph, model)
+    bp = infer.BP(fg.bp_state, temperature=1.0)
+    arrs = bp.init()
+    jax.block_until_ready(bp.run(arrs, num_iters=n_iters, damping=0.5).ftov_msgs)  # compile
+    w, c = time.perf_counter(), time.process_time()
+    out = bp.run(arrs, num_iters=n_iters, damping=0.5)
+    jax.block_until_ready(out.ftov_msgs)
+    cpu, wall = time.process_time() - c, time.perf_counter() - w
+    marg = np.asarray(infer.get_marginals(bp.get_beliefs(out))[cells])[:, 1]
+    return n_iters * graph.n_edges / cpu, n_iters * graph.n_edges / wall, marg
+
+
+def run(quick: bool = False) -> list[dict]:
+    from ..mapping import bp as B, raycast
+    from ..mapping.factors import PiecewiseConstant, factor_tables
+    from ..mapping.problems import make_problem
+    from ..mapping.suite import run_algorithm
+    from ..mapping.worlds import coarsen
+
+    duration = 20.0 if quick else 150.0
+    mh_budget = 4.0 if quick else 100.0
+    fast_budget = 3.0 if quick else 8.0
+    load0 = os.getloadavg()[0]
+    problem = make_problem("cave", duration_s=duration)
+    g, log = problem.graph, problem.log
+    model = PiecewiseConstant()
+    tables = factor_tables(g, model)
+    rows = []
+
+    # --- ray casting on the 0.18 m map grid: the cave run's rays, first hit within 8 m
+    grid018 = coarsen(problem.world, 0.18)
+    starts = np.repeat(log.poses[:, :2], log.angles.size, axis=0)
+    ang = (log.poses[:, 2:3] + log.angles[None]).ravel()
+    t_cast = timeit(lambda: raycast.cast_rays(grid018, starts, ang, 8.0), min_time=0.5)
+    rows.append({"metric": "raycast_rays_per_s", "value": starts.shape[0] / t_cast, "unit": "rays/s",
+                 "note": f"{starts.shape[0]} rays, 0.18 m cells, 8 m, first hit, 2 threads", "load_avg": load0})
+    lengths = np.minimum(log.ranges.ravel(), 8.0)
+    t_trace = timeit(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5)
+    rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace, "unit": "rays/s",
+                 "note": "all cells of each measured ray into CSR (factor graph build), 2 threads"})
+
+    # --- BP message throughput (sum-product, PCSM closed form), full cave graph
+    def sweeps(graph, tab, n, parallel):
+        st = B.BPState(graph, "sum")
+        rng = np.random.default_rng(0)
+        B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel)  # warm up
+        w, c = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel)
+        return n * graph.n_edges / (time.perf_counter() - w), n * graph.n_edges / (time.process_time() - c), st
+
+    # Rates per CPU second (process time, all threads): robust to the other work on this shared
+    # machine; wall-clock rates are reported beside them.
+    n_sw = 3 if quick else 10
+    wall_par, _, _ = sweeps(g, tables, n_sw, True)
+    wall_1, cpu_1, _ = sweeps(g, tables, n_sw, False)
+    rows.append({"metric": "bp_edge_updates_per_s", "value": cpu_1, "unit": "edges/CPU-s",
+                 "note": f"sum-product flooding, 1 thread; {g.n_edges} edges", "load_avg": os.getloadavg()[0]})
+    rows.append({"metric": "bp_edge_updates_per_wall_s_2_threads", "value": wall_par, "unit": "edges/s",
+                 "note": "same, parallel over factors, wall clock (shared machine)"})
+    rows.append({"metric": "bp_sequential_edge_updates_per_s", "value": _seq_rate(g, tables, B, 2 if quick else 5),
+                 "unit": "edges/CPU-s", "note": "sequential (Gauss-Seidel) schedule, 1 thread"})
+
+    # --- PGMax on every PGMAX_SUBSAMPLE-th ray, navlit on the same subgraph
+    sub = g.subgraph(np.arange(0, g.n_factors, PGMAX_SUBSAMPLE * (5 if quick else 1)))
+    n_it = 10 if quick else 30
+    ours_wall, ours_cpu, st = sweeps(sub, factor_tables(sub, model), n_it, False)
+    try:
+        peer_cpu, peer_wall, marg = _pgmax_rate(sub, model, n_it)
+        ours_marg = 1 / (1 + np.exp(-np.clip(st.L, -700, 700)))
+        seen = sub.degree > 0
+        agree = float(np.mean((marg[seen] > 0.5) == (ours_marg[seen] > 0.5)))
+        note = (f"{sub.n_edges} edges ({sub.n_factors} rays), {n_it} flooding sweeps; wall clock "
+                f"{peer_wall:.3g} edges/s; same map (P > 1/2) as navlit on {agree:.1%} of the observed cells")
+    except Exception as exc:  # the peer is optional: report why it is missing
+        peer_cpu = None
+        note = f"PGMax unavailable ({type(exc).__name__}: {exc})"
+    rows.append({"metric": "pgmax_edge_updates_per_s", "value": peer_cpu, "unit": "edges/CPU-s", "note": note,
+                 "peer": "pgmax 0.6.1"})
+    rows.append({"metric": "navlit_edge_updates_per_s_on_pgmax_graph", "value": ours_cpu, "unit": "edges/CPU-s",
+                 "note": f"navlit on the same subgraph, same sweeps, 1 thread; wall clock {ours_wall:.3g} edges/s"})
+    rows.append({"metric": "bp_speedup_over_pgmax", "value": None if peer_cpu is None else ours_cpu / peer_cpu,
+                 "unit": "x", "note": "per CPU second; target >= 10"})
+
+    # --- CPU seconds to reach the energy MH + heat map has after mh_budget CPU-s
+    mh = run_algorithm("mh_heat", g, cpu_budget_s=mh_budget)
+    target = mh.final_energy
+    reach = {"mh_heat": mh.cpu_to_reach(target)}
+    finals = {"mh_heat": mh.final_energy}
+    for key in ("mh", "inverse", "bp_sum_random", "bp_sum_sequential", "bp_sum_residual", "bp_sum_flooding",
+                "bp_max_random", "dd", "dd_polyak"):
+        res = run_algorithm(key, g, cpu_budget_s=mh_budget if key == "mh" else fast_budget)
+        reach[key] = res.cpu_to_reach(target)
+        finals[key] = res.best_energy
+    rows.append({"metric": "cpu_s_to_mh_final_energy", "value": reach, "unit": "CPU-s",
+                 "note": f"target = MH + heat map energy after {mh_budget:g} CPU-s = {target:.6g}; "
+                         f"BP/DD budget {fast_budget:g} CPU-s; None = not reached; target <= 4 CPU-s for BP and DD",
+                 "load_avg": os.getloadavg()[0]})
+    rows.append({"metric": "best_energy", "value": finals, "unit": "nats (PCSM)", "note": "within each run's budget"})
+    return rows
+
+
+def _seq_rate(g, tables, B, n):
+    st = B.BPState(g, "sum")
+    rng = np.random.default_rng(0)
+    B.bp_sweep(g, tables, st, "sum", "sequential", rng)
+    c = time.process_time()
+    for _ in range(n):
+        B.bp_sweep(g, tables, st, "sum", "sequential", rng)
+    return n * g.n_edges / (time.process_time() - c)
