@@ -6,7 +6,8 @@ restarted with the same command skips the finished ones. At the end it writes, i
 ``traces_<dataset>.json`` (per algorithm: CPU seconds, energy, dual bound; map scores),
 ``maps_<dataset>.npz`` (ground truth, maps, marginals, trajectory), ``dd_steps.json`` (Fig 2.2)
 and ``summary.json`` (accuracy table, CPU seconds to reach MH's final energy), each with a
-provenance sidecar.
+provenance sidecar. ``--bench-only`` runs the benchmark (``navlit.bench.mapping``) into
+``bench.json`` instead.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--budget", type=float, default=None, help="CPU s per BP/DD run (default 20 full, 2 else)")
     p.add_argument("--duration", type=float, default=None, help="wander seconds (default 150 full, 30 else)")
     p.add_argument("--no-dd-steps", action="store_true", help="skip the DD step-size study (Fig 2.2)")
+    p.add_argument("--bench-only", action="store_true",
+                   help="only run `python -m navlit.bench mapping` (full size with --full) into bench.json")
 
 
 def _settings(args) -> dict:
@@ -104,7 +107,20 @@ def _write_npz(path: Path, prov: dict, **arrays) -> Path:
     return path
 
 
+def _bench(args) -> None:
+    from ..bench import mapping as bench
+
+    t0 = time.perf_counter()
+    rows = bench.run(quick=not args.full)
+    data = {"rows": rows, **{r["metric"]: r["value"] for r in rows}}
+    path = write_result(args.out / "bench.json", data,
+                        provenance(wall_time_s=time.perf_counter() - t0, seeds=[0], quick=not args.full))
+    print(f"wrote {path}")
+
+
 def run(args) -> None:
+    if args.bench_only:
+        return _bench(args)
     s = _settings(args)
     unknown = [a for a in s["algorithms"] if a not in ALGORITHMS]
     if unknown:

@@ -7,9 +7,9 @@ the position of its first occupied cell (see :mod:`navlit.mapping.factors`), whi
 factor, so a proposal costs O(|n(i)|) (plus a scan along a ray when its first occupied cell is freed).
 
 Heat map (§2.4.1): the last cell of every ray that hit something is "interesting"; with
-``heat_bias = 4`` a proposal picks a heat-map cell 4 times as often as a cell from the whole map
-(probability 4/5 vs 1/5 — our reading of the thesis' "sampling bias of 1:4"). The cell is chosen
-independently of the state, so the proposal stays symmetric and (2.18) holds unchanged.
+``heat_bias = 4`` each heat-map cell is proposed 4 times as often as each other cell (our reading
+of the thesis' "sampling bias of 1:4 for cells outside the heat map to cells within"). The cell is
+chosen independently of the state, so the proposal stays symmetric and (2.18) holds unchanged.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def _first_positions(ptr, cells, x, first):
 
 @numba.njit(cache=True)
 def _mh_chain(n_steps, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos,
-              heat, p_heat, n_cells, maxdeg, temperature):
+              heat, in_heat, p_heat, n_cells, maxdeg, temperature):
     """Run ``n_steps`` proposals in place; returns (energy change, accepted count).
 
     ``first[f]``: position of factor f's first occupied cell (its length if none); ``ef[f]``: its
@@ -52,8 +52,10 @@ def _mh_chain(n_steps, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor
     for _ in range(n_steps):
         if n_heat > 0 and np.random.random() < p_heat:
             i = heat[np.random.randint(0, n_heat)]
-        else:
+        else:  # a cell outside the heat map (uniform, by rejection)
             i = np.random.randint(0, n_cells)
+            while n_heat > 0 and in_heat[i]:
+                i = np.random.randint(0, n_cells)
         e0 = cell_ptr[i]
         deg = cell_ptr[i + 1] - e0
         if deg == 0:  # no factor sees this cell: the flip changes nothing and is always accepted
@@ -134,7 +136,10 @@ def metropolis_hastings(graph, model, *, heat_map: bool = False, heat_bias: floa
     cell_factor = graph.edge_factor[graph.cell_edges]
     cell_pos = (graph.cell_edges - graph.factor_ptr[cell_factor]).astype(np.int32)
     heat = np.unique(graph.hit_cells).astype(np.int64) if heat_map else np.zeros(0, np.int64)
-    p_heat = heat_bias / (1.0 + heat_bias)
+    in_heat = np.zeros(N, np.bool_)
+    in_heat[heat] = True
+    # per-cell weights heat_bias (heat map) : 1 (elsewhere)
+    p_heat = heat_bias * heat.size / (heat_bias * heat.size + (N - heat.size)) if heat.size < N else 1.0
     chunk = int(chunk or max(10_000, N))
     maxdeg = int(graph.degree.max())
     E = energy(graph, tables, x)
@@ -150,7 +155,7 @@ def metropolis_hastings(graph, model, *, heat_map: bool = False, heat_bias: floa
         with clock:
             dE, acc = _mh_chain(steps, x, first, ef, graph.factor_ptr, graph.cell_index, tables.theta_first,
                                 tables.theta_none, graph.cell_ptr, cell_factor, cell_pos,
-                                heat, p_heat, N, maxdeg, float(temperature))
+                                heat, in_heat, p_heat, N, maxdeg, float(temperature))
         done += steps
         acc_total += acc
         E += dE
@@ -168,6 +173,6 @@ def metropolis_hastings(graph, model, *, heat_map: bool = False, heat_bias: floa
     label = name or ("MH + heat map" if heat_map else "MH")
     marg = (samples / max(n_samples, 1)).reshape(graph.shape) if n_samples else x.reshape(graph.shape).astype(float)
     return MapResult(label, x.astype(bool).reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()},
-                     marg, {"heat_map": heat_map, "heat_cells": int(heat.size), "proposals": done,
+                     marg, {"heat_map": heat_map, "heat_cells": int(heat.size), "p_heat": p_heat, "proposals": done,
                             "acceptance": acc_total / max(done, 1), "energy_drift": float(E - e_exact),
                             "samples_averaged": n_samples})

@@ -1,0 +1,224 @@
+"""Figures of Chapter 2 (the notebooks call these; no plotting code lives in the book)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import viz
+
+__all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
+           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record"]
+
+#: colour / line style per algorithm key (Okabe–Ito)
+STYLE = {
+    "inverse": dict(color=viz.COLORS["black"], marker="*", ms=11, ls="none"),
+    "mh": dict(color=viz.COLORS["sky"], ls="-"),
+    "mh_heat": dict(color=viz.COLORS["blue"], ls="-"),
+    "bp_sum_random": dict(color=viz.COLORS["orange"], ls="-", lw=2),
+    "bp_max_random": dict(color=viz.COLORS["yellow"], ls="-"),
+    "bp_sum_random_edge": dict(color=viz.COLORS["orange"], ls=":"),
+    "bp_sum_flooding": dict(color=viz.COLORS["purple"], ls="--"),
+    "bp_sum_sequential": dict(color=viz.COLORS["vermillion"], ls="-"),
+    "bp_sum_residual": dict(color=viz.COLORS["vermillion"], ls="--"),
+    "dd": dict(color=viz.COLORS["green"], ls="-", lw=2),
+    "dd_polyak": dict(color=viz.COLORS["green"], ls="--"),
+}
+
+
+def draw_factor_graph(ax_grid, ax_graph, grid, graph, poses_xy, ends_xy):
+    """Fig 2.1 for a tiny example: (left) the rays over the grid, their cells shaded; (right) the
+    bipartite factor graph, cells as circles, rays as squares, an edge where a ray passes a cell."""
+    import matplotlib.patches as mpatches
+
+    rows, cols = graph.shape
+    counts = np.bincount(graph.cell_index, minlength=graph.n_cells).reshape(rows, cols)
+    viz.show_grid(ax_grid, counts > 0, extent=graph.grid.extent, cmap="Greys", vmax=4)
+    x0, x1, y0, y1 = graph.grid.extent
+    r = graph.grid.resolution
+    for k in range(cols + 1):
+        ax_grid.axvline(x0 + k * r, color="0.7", lw=0.5)
+    for k in range(rows + 1):
+        ax_grid.axhline(y0 + k * r, color="0.7", lw=0.5)
+    colors = [viz.COLORS[c] for c in ("blue", "orange", "green", "vermillion", "purple", "sky")]
+    for f in range(graph.n_factors):
+        c = colors[f % len(colors)]
+        ax_grid.plot([poses_xy[f][0], ends_xy[f][0]], [poses_xy[f][1], ends_xy[f][1]], color=c, lw=2)
+        if graph.hit[f]:
+            ax_grid.plot(*ends_xy[f], "x", color=c, ms=9, mew=2)
+        last = graph.cell_index[graph.factor_ptr[f + 1] - 1]
+        i, j = divmod(int(last), cols)
+        if graph.hit[f]:
+            ax_grid.add_patch(mpatches.Rectangle((x0 + j * r, y0 + i * r), r, r, fill=False, ec=c, lw=2))
+    used = np.flatnonzero(counts.ravel())
+    for c in used:
+        i, j = divmod(int(c), cols)
+        ax_grid.text(x0 + (j + 0.12) * r, y0 + (i + 0.78) * r, str(c), fontsize=7, color="0.3")
+    ax_grid.set_title("rays and the cells they pass")
+    pos_v = {int(c): (k, 0.0) for k, c in enumerate(used)}
+    pos_f = {f: ((len(used) - 1) * (f + 0.5) / graph.n_factors, 1.0) for f in range(graph.n_factors)}
+    for f in range(graph.n_factors):
+        for e in range(graph.factor_ptr[f], graph.factor_ptr[f + 1]):
+            (a, b), (c_, d) = pos_f[f], pos_v[int(graph.cell_index[e])]
+            last = e == graph.factor_ptr[f + 1] - 1 and graph.hit[f]
+            ax_graph.plot([a, c_], [b, d], color=colors[f % len(colors)], lw=2.2 if last else 0.9)
+    for c, (a, b) in pos_v.items():
+        ax_graph.plot(a, b, "o", ms=15, mfc="white", mec="k")
+        ax_graph.text(a, b, str(c), ha="center", va="center", fontsize=7)
+    for f, (a, b) in pos_f.items():
+        ax_graph.plot(a, b, "s", ms=15, color=colors[f % len(colors)])
+        ax_graph.text(a, b + 0.09, f"$f_{f + 1}$", ha="center", fontsize=10)
+    ax_graph.text(-0.6, 0.0, "cells $V$", ha="right", va="center")
+    ax_graph.text(-0.6, 1.0, "rays $F$", ha="right", va="center")
+    ax_graph.set_xlim(-2.5, len(used))
+    ax_graph.set_ylim(-0.25, 1.25)
+    ax_graph.axis("off")
+    ax_graph.set_title("factor graph $G = (V, F, E)$; thick edge: hit cell")
+
+
+def plot_rays(ax, problem, scan: int, every: int = 6):
+    """One scan of a laser log over the true map (or the observed cells of a real log)."""
+    grid = problem.truth if problem.truth is not None else None
+    extent = problem.grid.extent
+    if grid is not None:
+        viz.show_grid(ax, grid.occupied, extent=extent)
+    else:
+        viz.show_grid(ax, problem.graph.observed, extent=extent, cmap="Greys", vmax=4)
+    p = problem.log.poses
+    ax.plot(p[:, 0], p[:, 1], color=viz.COLORS["orange"], lw=0.8)
+    pose = p[scan]
+    rng_ = np.minimum(problem.log.ranges[scan], problem.graph.max_range)
+    ang = pose[2] + problem.log.angles
+    for b in range(0, ang.size, every):
+        ax.plot([pose[0], pose[0] + rng_[b] * np.cos(ang[b])], [pose[1], pose[1] + rng_[b] * np.sin(ang[b])],
+                color=viz.COLORS["sky"], lw=0.5)
+    ax.plot(pose[0], pose[1], "o", color=viz.COLORS["vermillion"])
+
+
+def _xy(rec):
+    t = np.asarray(rec["trace"]["cpu_s"], float)
+    e = np.asarray(rec["trace"]["energy"], float)
+    return t, e
+
+
+def plot_energy(ax, records: dict, keys=None, *, dual: bool = True, title: str | None = None, min_t: float = 1e-3,
+                legend: bool = True, scale: float = 1e6):
+    """Fig 2.3: energy (eq 2.15, PCSM) against CPU seconds, log time axis. ``records`` maps a key to
+    ``{"label", "trace": {"cpu_s", "energy", ["dual"]}}`` (what the experiment writes; a
+    :class:`~navlit.mapping.result.MapResult` works through :func:`as_record`)."""
+    keys = [k for k in (keys or records) if k in records]
+    for k in keys:
+        rec = records[k]
+        t, e = _xy(rec)
+        style = dict(STYLE.get(k, {}))
+        style.setdefault("lw", 1.4)
+        if rec.get("family") == "inverse" or k == "inverse":
+            ax.plot(max(t[-1], min_t), e[-1] / scale, label=rec["label"], **style)
+            continue
+        ax.plot(np.maximum(t, min_t), e / scale, label=rec["label"], drawstyle="steps-post", **style)
+        if dual and "dual" in rec["trace"] and k == "dd":
+            d = np.maximum.accumulate(np.asarray(rec["trace"]["dual"], float))
+            ax.plot(np.maximum(t, min_t), d / scale, color=style.get("color"), ls=":", lw=1.2,
+                    label=f"{rec['label']}: dual bound")
+    ax.set_xscale("log")
+    ax.set_xlabel("CPU time (s)")
+    ax.set_ylabel(f"energy ($10^{{{int(np.log10(scale))}}}$ nats)")
+    if title:
+        ax.set_title(title)
+    if legend:
+        ax.legend(fontsize=7, ncol=1)
+
+
+def as_record(result) -> dict:
+    """A :class:`MapResult` in the experiment's record format (for live runs)."""
+    fam = "inverse" if result.info.get("key") == "inverse" else None
+    return {"label": result.name, "family": fam, "trace": {k: np.asarray(v) for k, v in result.trace.items()}}
+
+
+def plot_dd_steps(ax, runs, *, scale: float = 1e6):
+    """Fig 2.2: DD primal energy (best so far, solid) and dual bound (dotted) per iteration for
+    several step-size rules."""
+    colors = [viz.COLORS[c] for c in ("sky", "green", "vermillion", "purple", "orange")]
+    for c, run in zip(colors, runs):
+        it = np.arange(1, len(run["trace"]["energy"]) + 1)
+        ax.plot(it, np.asarray(run["trace"]["best_energy"]) / scale, color=c, label=run["label"])
+        ax.plot(it, np.maximum.accumulate(np.asarray(run["trace"]["dual"])) / scale, color=c, ls=":")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(f"energy ($10^{{{int(np.log10(scale))}}}$ nats)")
+    ax.legend(fontsize=7)
+
+
+def load_maps(path) -> dict:
+    """The experiment's ``maps_<dataset>.npz``, unpacked: ``truth``, ``observed``, ``x[key]``, ``p[key]``."""
+    z = np.load(path)
+    shape = tuple(int(s) for s in z["shape"])
+    n = shape[0] * shape[1]
+
+    def unpack(a):
+        return np.unpackbits(a)[:n].astype(bool).reshape(shape)
+
+    out = {"shape": shape, "extent": tuple(z["extent"]), "poses": z["poses"], "observed": unpack(z["observed"]),
+           "truth": unpack(z["truth"]) if "truth" in z else None, "x": {}, "p": {}}
+    for k in z.files:
+        if k.startswith("x__"):
+            out["x"][k[3:]] = unpack(z[k])
+        elif k.startswith("p__"):
+            out["p"][k[3:]] = z[k].reshape(shape) / 255.0
+    return out
+
+
+def plot_map(ax, image, observed, extent, title=None):
+    """A map (binary or P(occupied)) with unobserved cells in mid gray."""
+    viz.show_grid(ax, np.where(observed, image, 0.5), extent=extent, title=title)
+
+
+def plot_map_row(axes, maps: dict, keys, labels, *, show_marginals=("mh", "mh_heat")):
+    """One row of Fig 2.4: ground truth (or observed cells) with the trajectory, then each map.
+    MH columns show the sample average (the thesis' "expected state"); the others their maps."""
+    ext = maps["extent"]
+    first = maps["truth"] if maps["truth"] is not None else maps["observed"]
+    viz.show_grid(axes[0], first, extent=ext, title="ground truth" if maps["truth"] is not None else "observed cells")
+    axes[0].plot(maps["poses"][:, 0], maps["poses"][:, 1], color=viz.COLORS["orange"], lw=0.6)
+    for ax, k in zip(axes[1:], keys):
+        img = maps["p"][k] if (k in show_marginals and k in maps["p"]) else maps["x"][k]
+        plot_map(ax, img, maps["observed"], ext, labels.get(k, k))
+
+
+def markdown_table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def accuracy_table(summary: dict, datasets, keys, labels) -> str:
+    """Markdown table of accuracy / F1 / AUC per algorithm and simulated dataset."""
+    header = ["algorithm"] + [f"{d}: {m}" for d in datasets for m in ("acc.", "F1", "AUC")]
+    rows = []
+    for k in keys:
+        row = [labels.get(k, k)]
+        for d in datasets:
+            sc = summary["datasets"][d]["scores"].get(k) or {}
+            for m in ("accuracy", "f1", "auc"):
+                v = sc.get(m)
+                row.append("–" if v is None else f"{v:.3f}")
+        rows.append(row)
+    return markdown_table(header, rows)
+
+
+def tiny_example():
+    """A 5 x 7 grid of 1 m cells and four rays from two poses (Fig 2.1's example):
+    returns ``(graph, starts, ends)``."""
+    from ..datasets import LaserLog
+    from .graph import ray_factor_graph
+    from .worlds import GridSpec
+
+    grid = GridSpec((5, 7), 1.0, (0.0, 0.0))
+    poses = np.array([[0.5, 0.6, 0.35], [3.4, 0.5, 1.45]])
+    angles = np.array([-0.25, 0.3])
+    ranges = np.array([[5.2, 4.4], [4.1, 8.0]])  # the last one reads max range (no hit within 4.5 m)
+    log = LaserLog(poses=poses, ranges=ranges, angles=angles, max_range=8.0)
+    g = ray_factor_graph(log, grid, max_range=4.5)
+    starts = np.repeat(poses[:, :2], 2, axis=0)
+    ang = (poses[:, 2:3] + angles[None]).ravel()
+    length = np.minimum(ranges.ravel(), 4.5)
+    ends = starts + length[:, None] * np.c_[np.cos(ang), np.sin(ang)]
+    return g, starts, ends
