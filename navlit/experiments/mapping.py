@@ -39,6 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--budget", type=float, default=None, help="CPU s per BP/DD run (default 20 full, 2 else)")
     p.add_argument("--duration", type=float, default=None, help="wander seconds (default 150 full, 30 else)")
     p.add_argument("--no-dd-steps", action="store_true", help="skip the DD step-size study (Fig 2.2)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="checkpoint folder (default _build/mapping_ckpt/); finished runs found there are reused")
     p.add_argument("--bench-only", action="store_true",
                    help="only run `python -m navlit.bench mapping` (full size with --full) into bench.json")
 
@@ -50,7 +52,8 @@ def _settings(args) -> dict:
             "mh_budget": args.mh_budget or (100.0 if full else 3.0),
             "budget": args.budget or (20.0 if full else 2.0),
             "duration": args.duration or (150.0 if full else 30.0),
-            "seed": int(args.seed), "dd_steps": not args.no_dd_steps}
+            "seed": int(args.seed), "dd_steps": not args.no_dd_steps,
+            "ckpt": str(args.ckpt or config.REPO_ROOT / "_build" / "mapping_ckpt")}
 
 
 def _downsample(trace: dict, n: int = 600) -> dict:
@@ -70,7 +73,7 @@ def _quantize(p):
 def _ckpt_dir(settings, dataset) -> Path:
     key = json.dumps({k: settings[k] for k in ("mh_budget", "budget", "duration", "seed")}, sort_keys=True)
     tag = hashlib.sha1(key.encode()).hexdigest()[:10]
-    d = config.REPO_ROOT / "_build" / "mapping_ckpt" / f"{dataset}-{tag}"
+    d = Path(settings["ckpt"]) / f"{dataset}-{tag}"
     d.mkdir(parents=True, exist_ok=True)
     return d
 

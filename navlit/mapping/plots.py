@@ -7,7 +7,7 @@ import numpy as np
 from .. import viz
 
 __all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
-           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record"]
+           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record", "energy_range"]
 
 #: colour / line style per algorithm key (Okabe–Ito)
 STYLE = {
@@ -95,8 +95,9 @@ def plot_rays(ax, problem, scan: int, every: int = 6):
 
 
 def _xy(rec):
+    """CPU seconds and energy; for DD the best primal energy so far (the map it returns)."""
     t = np.asarray(rec["trace"]["cpu_s"], float)
-    e = np.asarray(rec["trace"]["energy"], float)
+    e = np.asarray(rec["trace"].get("best_energy", rec["trace"]["energy"]), float)
     return t, e
 
 
@@ -115,10 +116,10 @@ def plot_energy(ax, records: dict, keys=None, *, dual: bool = True, title: str |
             ax.plot(max(t[-1], min_t), e[-1] / scale, label=rec["label"], **style)
             continue
         ax.plot(np.maximum(t, min_t), e / scale, label=rec["label"], drawstyle="steps-post", **style)
-        if dual and "dual" in rec["trace"] and k == "dd":
+        if dual and "dual" in rec["trace"] and k in ("dd", "dd_polyak"):
             d = np.maximum.accumulate(np.asarray(rec["trace"]["dual"], float))
             ax.plot(np.maximum(t, min_t), d / scale, color=style.get("color"), ls=":", lw=1.2,
-                    label=f"{rec['label']}: dual bound")
+                    label=f"{rec['label']}: dual bound" if k == "dd" else None)
     ax.set_xscale("log")
     ax.set_xlabel("CPU time (s)")
     ax.set_ylabel(f"energy ($10^{{{int(np.log10(scale))}}}$ nats)")
@@ -126,6 +127,16 @@ def plot_energy(ax, records: dict, keys=None, *, dual: bool = True, title: str |
         ax.set_title(title)
     if legend:
         ax.legend(fontsize=7, ncol=1)
+
+
+def energy_range(records: dict, keys=None, top: float = 1.3):
+    """y-limits (in the same units as :func:`plot_energy` with scale 1e6) from the best dual bound
+    (or best energy) to ``top`` times the best energy."""
+    keys = [k for k in (keys or records) if k in records]
+    best = min(float(np.min(_xy(records[k])[1])) for k in keys)
+    duals = [float(np.max(records[k]["trace"]["dual"])) for k in keys if "dual" in records[k]["trace"]]
+    low = min([best] + duals)
+    return 0.98 * low / 1e6, top * best / 1e6
 
 
 def as_record(result) -> dict:
