@@ -294,7 +294,8 @@ _TEXTURE = {"car": 1.0, "building": 0.35, "pole": 0.5, "road": 0.06}
 def simulate_tracks(scene: RoadScene, n_points: int = 1500, noise_px: float = 0.7, outlier_rate: float = 0.03,
                     seed: int | None = None, renders=None) -> Tracks:
     """Point tracks over the sequence (see module docstring). About ``n_points`` tracks are alive
-    in each frame; new features replace lost ones. Deterministic in ``seed`` (default: scene seed)."""
+    in each frame; new features replace lost ones. Deterministic in ``seed`` (default: scene seed).
+    ``renders`` (the :func:`render` of each frame) may cover only the first frames; tracks then stop there."""
     if n_points < 1:
         raise ValueError(f"n_points must be >= 1, got {n_points!r}")
     if noise_px < 0 or not (0 <= outlier_rate < 1):
@@ -304,14 +305,14 @@ def simulate_tracks(scene: RoadScene, n_points: int = 1500, noise_px: float = 0.
     N = scene.n_cars
     kinds = ["car"] * (2 * N) + list(scene.bg_kind)
     texture = np.array([_TEXTURE[k] for k in kinds])
-    renders = renders or [render(scene, t) for t in range(scene.n_frames)]
+    renders = renders or [render(scene, t) for t in range(scene.n_frames)]  # fewer renders: fewer frames
     rows = []
     # active tracks: id, box index, point in the box frame
     act_id = np.zeros(0, np.int64)
     act_box = np.zeros(0, np.int64)
     act_local = np.zeros((0, 3))
     next_id = 0
-    for t in range(scene.n_frames):
+    for t in range(min(scene.n_frames, len(renders))):
         depth, ids, owner = renders[t]
         c, d, w, owner = _all_boxes(scene, t)
         R = G.yaw_matrix(w)

@@ -1,0 +1,666 @@
+"""Occlusion-aware 3D localization, §4.4.2: energies eq (4.15)–(4.19), MH and a gradient optimiser.
+
+Over a window of ``L`` frames with known camera poses, each car ``C_i`` has dimensions ``B^i``
+(length, width, height; constant) and, on the ground plane, a position ``m^i(t)`` and a yaw
+``ω^i(t)``. Static cars have one position and keep the yaw of their initialisation ("yaw angles
+for static objects are not optimized"); moving cars have a position and yaw per frame. The
+negative log-likelihood is
+
+``E = λ_track Σ_t E_track + Σ_t Σ_i (λ_detect E_detect + λ_dyn E_dyn + λ_size E_size)``,
+``λ = (1, 1, 10, 7)``, with
+
+* ``E_track`` (eq 4.15): the expected reprojection error of the point tracks between frames
+  ``t-1`` and ``t`` over the association density ``a^{ij}(λ)`` of eq (4.11) — quadrature on the
+  reflection nodes, approximate transmission eq (4.8) through every car. A ray that no car
+  reflects (mass ``1 - Σ_i ∫ a^{ij}``) reaches the background, which costs a constant ``ρ_bg``;
+  without that term the energy would be lowest with every car moved out of every ray. The
+  reprojection error is robustified, ``ρ(E) = τ² ln(1 + E/τ²)``. *NoOcc*: ``a^{ij}`` without the
+  transmission (every car claims every ray it meets);
+* ``E_detect`` (eq 4.19): ``1 / S'(B̄^i(t))``, the inverse of the fitted detection-score mixture
+  eq (4.16) at the hypothesised box (the image box of the car's projected cuboid), with each
+  component's covariance augmented by ``ρ_i ρ_iᵀ``, ``ρ_i`` the occlusion probability eq (4.17) at
+  the four edges of that box (eq 4.18), scaled to pixels by ``c_occ`` × the box width/height.
+  *NoOcc*: no augmentation;
+* ``E_dyn``: constant-velocity smoothness of moving cars (acceleration, yaw rate change, side slip);
+* ``E_size``: a Gaussian prior on dimensions around the mean KITTI car.
+
+The energy is written once, in torch (float64): :func:`energy` evaluates it for MH (no gradient)
+and for L-BFGS (autograd), so both optimise the same function from the same start.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from . import geometry as G
+from .detection import fit_score_gmm
+from .model import AXIS_SCALE, K_OCC, ZETA_HALF_WIDTH, reflection_constant
+from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, cars_in_camera, detect, frame_pair
+
+__all__ = ["EnergyConfig", "TERMS", "Window", "Layout", "make_window", "initialise", "unpack", "energy",
+           "energy_terms", "metropolis_hastings", "lbfgs", "point_cloud_fit", "localization_errors",
+           "state_to_numpy"]
+
+#: the energy combinations of Table 4.3: (occlusion in E_track, occlusion in E_detect)
+TERMS = {"trackNoOcc+detectNoOcc": (False, False), "trackNoOcc+detect": (False, True),
+         "track+detectNoOcc": (True, False), "track+detect": (True, True)}
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """Weights (the thesis' λ) and the parameters of each energy term."""
+
+    w_track: float = 1.0
+    w_detect: float = 1.0
+    w_dyn: float = 10.0
+    w_size: float = 7.0
+    occ_track: bool = True
+    occ_detect: bool = True
+    tau_px: float = 4.0  # robust scale of the reprojection error
+    rho_bg: float = 16.0 * float(np.log(5.0))  # background cost = ρ(E = (2τ)²)
+    c_occ: float = 0.5  # occlusion covariance: ρ_i = Θ × c_occ × box width / height (px)
+    sigma_acc: float = 0.05  # m per frame², E_dyn
+    sigma_yaw_rate: float = 0.02  # rad per frame, E_dyn
+    sigma_side: float = 0.05  # m per frame of side slip, E_dyn
+    sigma_dims: tuple = (0.4, 0.1, 0.1)  # E_size
+    n_depth: int = 16  # reflection nodes per (point, car)
+    detect_form: str = "inverse"  # "inverse": 1/S' as eq (4.19); "nll": -ln S' 
+    axis_scale: float = AXIS_SCALE
+
+    def with_terms(self, name: str) -> "EnergyConfig":
+        occ_t, occ_d = TERMS[name]
+        return EnergyConfig(**{**self.__dict__, "occ_track": occ_t, "occ_detect": occ_d})
+
+
+@dataclass
+class Window:
+    """Everything the energy needs about ``L`` frames: cameras, detections (fitted eq 4.16),
+    point tracks between consecutive frames, and the ground truth for scoring."""
+
+    K: np.ndarray
+    size: tuple
+    frames: np.ndarray  # (L,) scene frame numbers
+    cam_R: np.ndarray  # (L, 3, 3) world -> camera
+    cam_t: np.ndarray  # (L, 3)
+    cam_yaw: np.ndarray  # (L,)
+    cars: np.ndarray  # (N,) scene car indices
+    dynamic: np.ndarray  # (N,) from the tracker
+    det_car: np.ndarray  # (D,) index into cars
+    det_frame: np.ndarray  # (D,) index into frames
+    det_box: np.ndarray  # (D, 4) NMS box
+    gmm_A: np.ndarray  # (D, C) zero-padded
+    gmm_mu: np.ndarray  # (D, C, 4)
+    gmm_Lam: np.ndarray  # (D, C, 4, 4)
+    pair_frame: np.ndarray  # (P,) index t of the pair (t-1, t), 1..L-1
+    prev: np.ndarray  # (P, 2)
+    cur: np.ndarray  # (P, 2)
+    cand: np.ndarray  # (P, N) point may lie on the car (inside its dilated detection box at t-1)
+    label: np.ndarray  # (P,) ground truth car index into cars, or -1
+    true_pos: np.ndarray  # (L, N, 3) world
+    true_yaw: np.ndarray  # (L, N)
+    true_dims: np.ndarray  # (N, 3)
+    occluded: np.ndarray  # (N,) some frame shows less than 80 % of the car
+    seed: int = 0
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frames)
+
+    @property
+    def n_cars(self) -> int:
+        return len(self.cars)
+
+
+def make_window(scene: RoadScene, tracks: Tracks, t0: int, n_frames: int, renders=None, min_detections: int = 2,
+                dilate: float = 0.15, max_components: int = 2) -> Window:
+    """The window of frames ``t0 … t0 + n_frames - 1``: cars detected in at least ``min_detections``
+    frames, the score mixtures fitted to their detections, and the tracks between frames.
+    ``renders`` (optional) is the list of :func:`~navlit.occlusion.scenes.render` outputs per frame."""
+    frames = np.arange(t0, t0 + n_frames)
+    if t0 < 0 or frames[-1] >= scene.n_frames or n_frames < 2:
+        raise ValueError(f"window {t0}..{frames[-1]} does not fit the sequence of {scene.n_frames} frames")
+    from .scenes import render
+
+    dets = []
+    for t in frames:
+        r = renders[t] if renders is not None else render(scene, int(t))
+        dets.append((detect(scene, int(t), car_labels(r[1], r[2])), r))
+    counts = np.bincount(np.concatenate([d.car for d, _ in dets]).astype(int), minlength=scene.n_cars)
+    cars = np.flatnonzero(counts >= min_detections)
+    if len(cars) == 0:
+        raise ValueError("no car is detected often enough in this window")
+    col = {int(c): k for k, c in enumerate(cars)}
+    det_car, det_frame, det_box, gA, gmu, gLam = [], [], [], [], [], []
+    vis_frac = np.ones(len(cars))
+    for f, (d, _) in enumerate(dets):
+        for c, box, frac, cb, sc in zip(d.car, d.box, d.visible_fraction, d.candidates, d.scores):
+            if int(c) not in col:
+                continue
+            g = fit_score_gmm(cb, sc, max_components=max_components)
+            det_car.append(col[int(c)])
+            det_frame.append(f)
+            det_box.append(box)
+            C = max_components
+            A = np.zeros(C)
+            mu = np.tile(box, (C, 1))
+            Lam = np.tile(np.eye(4), (C, 1, 1))
+            A[:len(g.A)], mu[:len(g.A)], Lam[:len(g.A)] = g.A, g.mu, g.Lam
+            gA.append(A)
+            gmu.append(mu)
+            gLam.append(Lam)
+            vis_frac[col[int(c)]] = min(vis_frac[col[int(c)]], frac)
+    # tracks: points near a detected car at t-1
+    pf, prev, cur, cand, lab = [], [], [], [], []
+    boxes_by_frame = {}
+    for k in range(len(det_car)):
+        boxes_by_frame.setdefault(det_frame[k], []).append((det_car[k], det_box[k]))
+    for f in range(1, n_frames):
+        pair = frame_pair(scene, tracks, int(frames[f]))
+        c = np.zeros((len(pair.prev), len(cars)), bool)
+        for i, b in boxes_by_frame.get(f - 1, []):
+            w, h = b[2] - b[0], b[3] - b[1]
+            lo = b[:2] - dilate * np.array([w, h])
+            hi = b[2:] + dilate * np.array([w, h])
+            c[:, i] = np.all((pair.prev >= lo) & (pair.prev <= hi), axis=1)
+        keep = c.any(axis=1)
+        pf.append(np.full(keep.sum(), f))
+        prev.append(pair.prev[keep])
+        cur.append(pair.cur[keep])
+        cand.append(c[keep])
+        lab.append(np.array([col.get(int(l), -1) for l in pair.label[keep]], np.int64))
+    cam_R, cam_t = [], []
+    for t in frames:
+        Rw = G.yaw_matrix(scene.cam_yaw[t])
+        cam_R.append(Rw.T)
+        cam_t.append(-Rw.T @ scene.cam_pos[t])
+    return Window(K=scene.K, size=scene.size, frames=frames, cam_R=np.array(cam_R), cam_t=np.array(cam_t),
+                  cam_yaw=scene.cam_yaw[frames], cars=cars, dynamic=scene.car_dynamic[cars],
+                  det_car=np.array(det_car, np.int64), det_frame=np.array(det_frame, np.int64),
+                  det_box=np.array(det_box).reshape(-1, 4), gmm_A=np.array(gA), gmm_mu=np.array(gmu),
+                  gmm_Lam=np.array(gLam), pair_frame=np.concatenate(pf).astype(np.int64),
+                  prev=np.concatenate(prev), cur=np.concatenate(cur), cand=np.concatenate(cand),
+                  label=np.concatenate(lab), true_pos=scene.car_pos[frames][:, cars],
+                  true_yaw=scene.car_yaw[frames][:, cars], true_dims=scene.car_dims[cars],
+                  occluded=vis_frac < 0.8, seed=scene.seed)
+
+
+# ----------------------------------------------------------------------------- state
+@dataclass
+class Layout:
+    """Where each car's unknowns sit in the flat state vector θ: log-dimensions (3 per car), then a
+    ground position (x, z) per static car, or (x, z, ω) per frame per moving car."""
+
+    n_frames: int
+    dynamic: np.ndarray
+    static_yaw: np.ndarray  # (N,) world yaw of static cars (not optimised)
+    offsets: np.ndarray = field(default=None)  # (N,) start of each car's pose block
+    size: int = 0
+
+    def __post_init__(self):
+        N = len(self.dynamic)
+        off = 3 * N
+        offsets = []
+        for d in self.dynamic:
+            offsets.append(off)
+            off += 3 * self.n_frames if d else 2
+        self.offsets = np.array(offsets, np.int64)
+        self.size = off
+
+    def blocks(self) -> list[np.ndarray]:
+        """Index sets of each car's unknowns (dimensions and poses), MH's proposal blocks."""
+        out = []
+        for i, d in enumerate(self.dynamic):
+            n = 3 * self.n_frames if d else 2
+            out.append(np.r_[3 * i:3 * i + 3, self.offsets[i]:self.offsets[i] + n])
+        return out
+
+    def scales(self, pos: float = 0.1, yaw: float = 0.02, logdim: float = 0.02) -> np.ndarray:
+        """Per-unknown proposal scales for MH (metres, radians, log-dimensions)."""
+        s = np.full(self.size, logdim)
+        for i, d in enumerate(self.dynamic):
+            o = self.offsets[i]
+            if d:
+                blk = np.tile([pos, pos, yaw], self.n_frames)
+                s[o:o + len(blk)] = blk
+            else:
+                s[o:o + 2] = pos
+        return s
+
+
+def unpack(theta, layout: Layout):
+    """θ → world positions (L, N, 3) (on the road), yaws (L, N), dimensions (N, 3); torch in, torch out."""
+    L, N = layout.n_frames, len(layout.dynamic)
+    dims = torch.as_tensor(MEAN_CAR_DIMS, dtype=theta.dtype) * torch.exp(theta[:3 * N].reshape(N, 3))
+    xs, zs, ws = [], [], []
+    for i, d in enumerate(layout.dynamic):
+        o = int(layout.offsets[i])
+        if d:
+            blk = theta[o:o + 3 * L].reshape(L, 3)
+            xs.append(blk[:, 0])
+            zs.append(blk[:, 1])
+            ws.append(blk[:, 2])
+        else:
+            xs.append(theta[o].expand(L))
+            zs.append(theta[o + 1].expand(L))
+            ws.append(torch.full((L,), float(layout.static_yaw[i]), dtype=theta.dtype))
+    x, z, yaw = torch.stack(xs, 1), torch.stack(zs, 1), torch.stack(ws, 1)
+    y = (G.CAMERA_HEIGHT - dims[:, 2] / 2).expand(L, N)
+    return torch.stack([x, y, z], -1), yaw, dims
+
+
+def state_to_numpy(theta, layout: Layout):
+    """:func:`unpack` for a numpy θ: positions (L, N, 3), yaws (L, N), dims (N, 3) as numpy arrays."""
+    with torch.no_grad():
+        p, w, d = unpack(torch.as_tensor(np.asarray(theta, float)), layout)
+    return p.numpy(), w.numpy(), d.numpy()
+
+
+def _pack_state(pos, yaw, dims, layout: Layout) -> np.ndarray:
+    theta = np.zeros(layout.size)
+    theta[:3 * len(dims)] = np.log(np.asarray(dims) / MEAN_CAR_DIMS).ravel()
+    for i, d in enumerate(layout.dynamic):
+        o = layout.offsets[i]
+        if d:
+            theta[o:o + 3 * layout.n_frames] = np.c_[pos[:, i, 0], pos[:, i, 2], yaw[:, i]].ravel()
+        else:
+            theta[o:o + 2] = pos[:, i, [0, 2]].mean(axis=0)
+    return theta
+
+
+# ----------------------------------------------------------------------------- initialisation
+def _ground_plane_centres(win: Window):
+    """Per detection: the car's centre (world) from its box, assuming the box's bottom edge touches the
+    road and the car has the mean dimensions and a road-aligned (or heading) yaw — the monocular
+    initialisation in the role of [129]."""
+    K = win.K
+    f, cx, cy = K[0, 0], K[0, 2], K[1, 2]
+    out = np.full((len(win.det_car), 3), np.nan)
+    for k, (i, t, b) in enumerate(zip(win.det_car, win.det_frame, win.det_box)):
+        if b[3] <= cy + 2.0:
+            continue
+        Z = f * G.CAMERA_HEIGHT / (b[3] - cy)
+        X = ((b[0] + b[2]) / 2 - cx) * Z / f
+        view = np.array([X, 0.0, Z]) / np.hypot(X, Z)
+        l, w, _ = MEAN_CAR_DIMS
+        # distance from the nearest bottom edge to the centre along the view, for a road-aligned car
+        ang = np.arctan2(X, Z) - 0.0
+        reach = w / 2 * abs(np.sin(ang)) + l / 2 * abs(np.cos(ang))
+        c_cam = np.array([X, G.CAMERA_HEIGHT - MEAN_CAR_DIMS[2] / 2, Z]) + reach * view
+        out[k] = win.cam_R[t].T @ (c_cam - win.cam_t[t])
+    return out
+
+
+def initialise(win: Window):
+    """The initial state (in the role of [129]) and its layout: static cars at the median of their
+    per-detection ground-plane centres, yaw along the road; moving cars on a straight line fitted to
+    those centres over the window, heading along it; mean dimensions."""
+    L, N = win.n_frames, win.n_cars
+    cen = _ground_plane_centres(win)
+    pos = np.zeros((L, N, 3))
+    yaw = np.zeros((L, N))
+    for i in range(N):
+        k = np.flatnonzero((win.det_car == i) & np.isfinite(cen[:, 0]))
+        if len(k) == 0:  # no usable box bottom: 20 m ahead
+            pos[:, i] = [0.0, 0.0, 20.0]
+            continue
+        if win.dynamic[i] and len(k) >= 2:
+            tt = win.det_frame[k].astype(float)
+            A = np.c_[np.ones_like(tt), tt]
+            coef, *_ = np.linalg.lstsq(A, cen[k][:, [0, 2]], rcond=None)
+            line = np.c_[np.ones(L), np.arange(L)] @ coef
+            pos[:, i, 0], pos[:, i, 2] = line[:, 0], line[:, 1]
+            v = coef[1]
+            yaw[:, i] = np.arctan2(v[0], v[1]) if np.hypot(*v) * 10 > 1.0 else 0.0
+        else:
+            pos[:, i] = np.median(cen[k], axis=0)
+    dims = np.tile(MEAN_CAR_DIMS, (N, 1))
+    pos[..., 1] = G.CAMERA_HEIGHT - dims[None, :, 2] / 2
+    layout = Layout(n_frames=L, dynamic=np.asarray(win.dynamic, bool), static_yaw=yaw[0].copy())
+    return _pack_state(pos, yaw, dims, layout), layout
+
+
+# ----------------------------------------------------------------------------- the energy (torch)
+def _t(x, dtype=torch.float64):
+    return torch.as_tensor(np.asarray(x), dtype=dtype)
+
+
+def _yaw_R(w):
+    c, s = torch.cos(w), torch.sin(w)
+    z, o = torch.zeros_like(w), torch.ones_like(w)
+    return torch.stack([torch.stack([c, z, s], -1), torch.stack([z, o, z], -1), torch.stack([-s, z, c], -1)], -2)
+
+
+def _camera_frame(win_t, pos_w, yaw_w):
+    """World poses (L, N, ·) → camera-frame centres (L, N, 3), yaws (L, N)."""
+    m = torch.einsum("lij,lnj->lni", win_t["cam_R"], pos_w) + win_t["cam_t"][:, None, :]
+    return m, yaw_w - win_t["cam_yaw"][:, None]
+
+
+def _ellipsoids(m, yaw, dims, scale):
+    """Σ⁻¹ (…, 3, 3) of cars with camera-frame yaw and dims (eq 4.1, sigma_from_dimensions)."""
+    R = _yaw_R(yaw)
+    axes = scale * 0.5 * dims[..., [1, 2, 0]]
+    inv = 1.0 / axes ** 2
+    return torch.einsum("...ij,...j,...kj->...ik", R, inv.expand(R.shape[:-1]), R), R, axes
+
+
+def _conics(m, R, axes, K):
+    """Projected conics (eq 4.9) of the ellipsoids: μ (…, 2), Γ⁻¹ (…, 2, 2), and a validity mask."""
+    S = torch.einsum("...ij,...j,...kj->...ik", R, (axes ** 2).expand(R.shape[:-1]), R)
+    zmin = m[..., 2] - torch.sqrt(S[..., 2, 2])
+    ok = zmin > 0.3
+    mm = torch.where(ok[..., None], m, m + torch.tensor([0.0, 0.0, 100.0], dtype=m.dtype))  # keep algebra finite
+    Qs = torch.zeros(m.shape[:-1] + (4, 4), dtype=m.dtype)
+    Qs[..., :3, :3] = S - mm[..., :, None] * mm[..., None, :]
+    Qs[..., :3, 3] = -mm
+    Qs[..., 3, :3] = -mm
+    Qs[..., 3, 3] = -1.0
+    P = torch.cat([K, torch.zeros(3, 1, dtype=K.dtype)], 1)
+    C = torch.einsum("ij,...jk,lk->...il", P, Qs, P)
+    C = C / -C[..., 2:3, 2:3]
+    mu = -C[..., :2, 2]
+    Gam = C[..., :2, :2] + mu[..., :, None] * mu[..., None, :]
+    return mu, torch.linalg.inv(Gam), ok
+
+
+def _lu(pix, mu, Ginv, ok, k):
+    """L_u of eq (4.9): (M, N) for pixels (M, 2) and N conics; 0 for invalid conics."""
+    d = pix[:, None, :] - mu[None]
+    u = torch.einsum("mni,nij,mnj->mn", d, Ginv, d)
+    return torch.sigmoid(k * (1.0 - u)) * ok[None]
+
+
+def _bbox_of_cuboids(m, R, dims, K, size):
+    """Image boxes [x_min, y_min, x_max, y_max] (…, 4) of projected cuboids, clipped to the image."""
+    signs = torch.as_tensor(G._CORNER_SIGNS, dtype=m.dtype)
+    half = 0.5 * dims[..., [1, 2, 0]]
+    corners = m[..., None, :] + torch.einsum("...ij,...kj->...ki", R, signs * half[..., None, :])
+    z = torch.clamp(corners[..., 2], min=0.1)
+    u = (K[0, 0] * corners[..., 0] + K[0, 2] * z) / z
+    v = (K[1, 1] * corners[..., 1] + K[1, 2] * z) / z
+    W, H = size
+    box = torch.stack([u.min(-1).values, v.min(-1).values, u.max(-1).values, v.max(-1).values], -1)
+    lo = torch.tensor([0.0, 0.0, 0.0, 0.0], dtype=m.dtype)
+    hi = torch.tensor([W - 1.0, H - 1.0, W - 1.0, H - 1.0], dtype=m.dtype)
+    return torch.maximum(torch.minimum(box, hi), lo)
+
+
+def _tensors(win: Window) -> dict:
+    cache = getattr(win, "_torch", None)
+    if cache is not None:
+        return cache
+    Kinv = np.linalg.inv(win.K)
+    r = np.c_[win.prev, np.ones(len(win.prev))] @ Kinv.T
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    pj, pi = np.nonzero(win.cand)
+    cache = {"K": _t(win.K), "cam_R": _t(win.cam_R), "cam_t": _t(win.cam_t), "cam_yaw": _t(win.cam_yaw),
+             "rays": _t(r), "prev": _t(win.prev), "cur": _t(win.cur), "pair_frame": torch.as_tensor(win.pair_frame),
+             "pj": torch.as_tensor(pj), "pi": torch.as_tensor(pi),
+             "gA": _t(win.gmm_A), "gmu": _t(win.gmm_mu), "gLam": _t(win.gmm_Lam),
+             "det_car": torch.as_tensor(win.det_car), "det_frame": torch.as_tensor(win.det_frame)}
+    win._torch = cache
+    return cache
+
+
+def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
+    """E_track of eq (4.15) summed over the window's frame pairs."""
+    k = K_OCC
+    h = ZETA_HALF_WIDTH / k
+    ck = reflection_constant(k)
+    n = cfg.n_depth
+    pj, pi = T_["pj"], T_["pi"]
+    f = T_["pair_frame"][pj]  # pair (f-1, f)
+    r = T_["rays"][pj]
+    m0 = m_c[f - 1, pi]
+    P0 = Pinv[f - 1, pi]
+    A = torch.einsum("pi,pij,pj->p", r, P0, r)
+    b = torch.einsum("pi,pij,pj->p", r, P0, m0)
+    c0 = torch.einsum("pi,pij,pj->p", m0, P0, m0)
+    ls = b / A
+    zmin = torch.clamp(c0 - b * ls, min=0.0)
+    lo = torch.maximum(zmin, torch.full_like(zmin, 1.0 - h))
+    width = torch.clamp(1.0 + h - lo, min=0.0)
+    zeta = lo[:, None] + (torch.arange(n, dtype=r.dtype) + 0.5)[None] / n * width[:, None]
+    dz = torch.clamp(zeta - zmin[:, None], min=1e-12)
+    lam = ls[:, None] - torch.sqrt(dz / A[:, None])
+    sg = torch.sigmoid(k * (1.0 - zeta))
+    w = (2.0 * k * k / ck) * (sg * (1.0 - sg)) ** 2 * torch.sqrt(dz) * (width / n)[:, None]
+    w = w * (lam > 0.5)
+    if cfg.occ_track:
+        # approximate transmission, eq (4.8), through every car at frame f-1
+        nu = torch.linalg.norm(m_c, dim=-1)  # (L, N)
+        q = m_c / nu[..., None]
+        rr = 1.0 / torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
+        kd = np.log(49.0) / rr
+        d = T_["prev"][pj][:, None, :] - mu[f - 1]  # (P, N, 2)
+        Lu = torch.sigmoid(k * (1.0 - torch.einsum("pni,pnij,pnj->pn", d, Ginv[f - 1], d))) * ok[f - 1]
+        Lg = torch.sigmoid(kd[f - 1][:, None, :] * (lam[..., None] - nu[f - 1][:, None, :]))
+        T = torch.prod(1.0 - Lu[:, None, :] * Lg, dim=-1)
+    else:
+        T = torch.ones_like(lam)
+    # eq (4.14): the car's motion from camera f-1 to camera f
+    R0, R1 = _yaw_R(yaw_c[f - 1, pi]), _yaw_R(yaw_c[f, pi])
+    Rm = R1 @ R0.transpose(-1, -2)
+    tm = m_c[f, pi] - torch.einsum("pij,pj->pi", Rm, m0)
+    X = lam[..., None] * r[:, None, :]
+    Y = torch.einsum("pij,psj->psi", Rm, X) + tm[:, None, :]
+    Kt = T_["K"]
+    z = torch.clamp(Y[..., 2], min=1e-3)
+    u = (Kt[0, 0] * Y[..., 0] + Kt[0, 2] * z) / z
+    v = (Kt[1, 1] * Y[..., 1] + Kt[1, 2] * z) / z
+    cur = T_["cur"][pj]
+    E = (u - cur[:, None, 0]) ** 2 + (v - cur[:, None, 1]) ** 2
+    rho = cfg.tau_px ** 2 * torch.log1p(E / cfg.tau_px ** 2)
+    aw = w * T
+    n_pts = T_["prev"].shape[0]
+    mass = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, aw.sum(-1))
+    cost = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, (aw * rho).sum(-1))
+    return (cost + torch.relu(1.0 - mass) * cfg.rho_bg).sum()
+
+
+def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
+    """Σ E_detect of eq (4.19) over the detections, with the occlusion term of eq (4.17)–(4.18)."""
+    di, dt = T_["det_car"], T_["det_frame"]
+    R = _yaw_R(yaw_c[dt, di])
+    box = _bbox_of_cuboids(m_c[dt, di], R, dims[di], T_["K"], win.size)  # (D, 4)
+    Lam = T_["gLam"]
+    if cfg.occ_detect:
+        xc, yc = (box[:, 0] + box[:, 2]) / 2, (box[:, 1] + box[:, 3]) / 2
+        edges = torch.stack([torch.stack([box[:, 0], yc], -1), torch.stack([xc, box[:, 1]], -1),
+                             torch.stack([box[:, 2], yc], -1), torch.stack([xc, box[:, 3]], -1)], 1)  # (D, 4, 2)
+        nu = torch.linalg.norm(m_c, dim=-1)
+        q = m_c / nu[..., None]
+        kd = np.log(49.0) * torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
+        N = m_c.shape[1]
+        d = edges[:, :, None, :] - mu[dt][:, None]  # (D, 4, N, 2)
+        Lu = torch.sigmoid(K_OCC * (1.0 - torch.einsum("deni,dnij,denj->den", d, Ginv[dt], d))) * ok[dt][:, None]
+        Lg = torch.sigmoid(kd[dt] * (nu[dt, di][:, None] - nu[dt]))  # (D, N): occluders in front of ν_i
+        others = (torch.arange(N)[None] != di[:, None])[:, None, :]
+        T = torch.prod(torch.where(others, 1.0 - Lu * Lg[:, None, :], torch.ones_like(Lu)), dim=-1)
+        theta = 1.0 - T  # eq (4.17) at the four edges, (D, 4)
+        wh = torch.stack([box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]], -1)[:, [0, 1, 0, 1]]
+        rho = cfg.c_occ * theta * wh
+        Lam = Lam + (rho[:, :, None] * rho[:, None, :])[:, None]
+    eps = box[:, None, :] - T_["gmu"]
+    qf = torch.einsum("dki,dki->dk", eps, torch.linalg.solve(Lam, eps[..., None])[..., 0])
+    logA = torch.log(torch.clamp(T_["gA"], min=1e-300))
+    logS = torch.logsumexp(logA - qf, dim=-1)
+    if cfg.detect_form == "nll":
+        return (-logS).sum()
+    return torch.exp(torch.clamp(-logS, max=700.0)).sum()
+
+
+def energy_terms(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig()) -> dict:
+    """The four (unweighted) energies at state ``theta`` (torch, float64)."""
+    T_ = _tensors(win)
+    pos_w, yaw_w, dims = unpack(theta, layout)
+    m_c, yaw_c = _camera_frame(T_, pos_w, yaw_w)
+    Pinv, R, axes = _ellipsoids(m_c, yaw_c, dims[None], cfg.axis_scale)
+    mu, Ginv, ok = _conics(m_c, R, axes, T_["K"])
+    out = {"track": _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg) if len(T_["pj"]) else
+           torch.zeros((), dtype=theta.dtype),
+           "detect": _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win, cfg)}
+    dyn = torch.zeros((), dtype=theta.dtype)
+    for i, d in enumerate(layout.dynamic):
+        if d and layout.n_frames >= 3:
+            p = pos_w[:, i, [0, 2]]
+            acc = p[2:] - 2 * p[1:-1] + p[:-2]
+            dw = yaw_w[1:, i] - yaw_w[:-1, i]
+            v = p[1:] - p[:-1]
+            side = v[:, 0] * torch.cos(yaw_w[:-1, i]) - v[:, 1] * torch.sin(yaw_w[:-1, i])
+            dyn = dyn + (acc ** 2).sum() / cfg.sigma_acc ** 2 + (dw ** 2).sum() / cfg.sigma_yaw_rate ** 2 \
+                + (side ** 2).sum() / cfg.sigma_side ** 2
+    out["dyn"] = dyn
+    sd = torch.as_tensor(cfg.sigma_dims, dtype=theta.dtype)
+    out["size"] = layout.n_frames * (((dims - torch.as_tensor(MEAN_CAR_DIMS, dtype=theta.dtype)) / sd) ** 2).sum()
+    return out
+
+
+def energy(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig()):
+    """The weighted total energy (torch scalar) at ``theta`` (torch float64, may require grad)."""
+    e = energy_terms(theta, win, layout, cfg)
+    return cfg.w_track * e["track"] + cfg.w_detect * e["detect"] + cfg.w_dyn * e["dyn"] + cfg.w_size * e["size"]
+
+
+# ----------------------------------------------------------------------------- inference
+def metropolis_hastings(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), n_iter: int = 2000,
+                        seed: int = 0, time_limit: float | None = None, scales=None, temperature: float = 1.0):
+    """Metropolis–Hastings with Gaussian proposals (the thesis' inference): each step perturbs the
+    unknowns of one car chosen at random and accepts with probability ``min(1, e^{-ΔE/T})``.
+    Returns the lowest-energy state and its trace ``(seconds, best energy)`` per step."""
+    rng = np.random.default_rng(seed)
+    blocks = layout.blocks()
+    sc = layout.scales() if scales is None else np.asarray(scales)
+    theta = np.asarray(theta0, float).copy()
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        f = lambda th: float(energy(torch.as_tensor(th), win, layout, cfg))
+        e = f(theta)
+        best, best_e = theta.copy(), e
+        trace = [(0.0, e)]
+        for it in range(int(n_iter)):
+            blk = blocks[rng.integers(len(blocks))]
+            prop = theta.copy()
+            prop[blk] += sc[blk] * rng.standard_normal(len(blk))
+            ep = f(prop)
+            if np.isfinite(ep) and (ep <= e or rng.random() < np.exp(-(ep - e) / temperature)):
+                theta, e = prop, ep
+                if e < best_e:
+                    best, best_e = theta.copy(), e
+            elapsed = time.perf_counter() - t0
+            trace.append((elapsed, best_e))
+            if time_limit is not None and elapsed > time_limit:
+                break
+    return best, np.array(trace)
+
+
+def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), max_iter: int = 200,
+          target: float | None = None, history: int = 20):
+    """L-BFGS (strong-Wolfe line search, ``torch.optim.LBFGS``) on the same energy, gradients by
+    autograd. Stops at ``max_iter`` or once the energy is at most ``target``. Returns the state and
+    the trace ``(seconds, best energy)`` per energy evaluation."""
+    theta = torch.tensor(np.asarray(theta0, float), requires_grad=True)
+    opt = torch.optim.LBFGS([theta], lr=1.0, max_iter=int(max_iter), history_size=history,
+                            line_search_fn="strong_wolfe", tolerance_grad=1e-9, tolerance_change=1e-12)
+    t0 = time.perf_counter()
+    trace = []
+    best = [np.inf, theta.detach().numpy().copy()]
+
+    class _Reached(Exception):
+        pass
+
+    def closure():
+        opt.zero_grad()
+        e = energy(theta, win, layout, cfg)
+        e.backward()
+        v = float(e.detach())
+        if v < best[0]:
+            best[0], best[1] = v, theta.detach().numpy().copy()
+        trace.append((time.perf_counter() - t0, best[0]))
+        if target is not None and v <= target:
+            raise _Reached
+        return e
+
+    try:
+        opt.step(closure)
+    except _Reached:
+        pass
+    return best[1], np.array(trace)
+
+
+# ----------------------------------------------------------------------------- baseline and scoring
+def point_cloud_fit(win: Window, layout: Layout, theta_init, min_points: int = 8):
+    """The "point cloud fitting" baseline of Table 4.3: triangulate the tracks inside each car's detection
+    box (the BBox association) between consecutive frames with the known camera motion, as if the
+    world were static, and fit a road-aligned cuboid to the points (10–90 % extents); a dimension
+    seen over less than 60 % of the prior gets the prior, extending away from the camera. Cars with
+    too few points keep their initialisation. Returns positions (L, N, 3), yaws (L, N), dims (N, 3)."""
+    import cv2
+
+    from .association import bbox_baseline
+
+    pos0, yaw0, dims0 = state_to_numpy(theta_init, layout)
+    L, N = win.n_frames, win.n_cars
+    pts = [[] for _ in range(N)]
+    for f in range(1, L):
+        rows = win.pair_frame == f
+        boxes = np.zeros((N, 4))
+        have = np.zeros(N, bool)
+        for k in np.flatnonzero(win.det_frame == f - 1):
+            boxes[win.det_car[k]] = win.det_box[k]
+            have[win.det_car[k]] = True
+        if not have.any() or not rows.any():
+            continue
+        depth = np.linalg.norm(pos0[f - 1] - (-win.cam_R[f - 1].T @ win.cam_t[f - 1]), axis=1)
+        lab = bbox_baseline(win.prev[rows], boxes[have], depth[have])
+        idx = np.flatnonzero(have)
+        P0 = win.K @ np.c_[win.cam_R[f - 1], win.cam_t[f - 1]]
+        P1 = win.K @ np.c_[win.cam_R[f], win.cam_t[f]]
+        Xh = cv2.triangulatePoints(P0, P1, win.prev[rows].T.astype(float), win.cur[rows].T.astype(float))
+        X = (Xh[:3] / Xh[3]).T
+        c0 = -win.cam_R[f - 1].T @ win.cam_t[f - 1]
+        c1 = -win.cam_R[f].T @ win.cam_t[f]
+        a, b = X - c0, X - c1
+        parallax = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b) /
+                                                (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) + 1e-12), -1, 1)))
+        zc = (X @ win.cam_R[f - 1].T + win.cam_t[f - 1])[:, 2]
+        good = (parallax > 0.3) & (zc > 1.0) & (zc < 120.0) & np.all(np.isfinite(X), axis=1)
+        for j in np.flatnonzero((lab >= 0) & good):
+            pts[idx[lab[j]]].append(X[j])
+    pos, yaw, dims = pos0.copy(), yaw0.copy(), dims0.copy()
+    for i in range(N):
+        P = np.array(pts[i])
+        if len(P) < min_points:
+            continue
+        w0 = yaw0[0, i]
+        R = G.yaw_matrix(w0)
+        loc = P @ R  # world → car-aligned axes (x = width, z = length)
+        lo, hi = np.percentile(loc, 10, axis=0), np.percentile(loc, 90, axis=0)
+        cam = -win.cam_R[0].T @ win.cam_t[0]
+        cam_loc = cam @ R
+        d = np.array([MEAN_CAR_DIMS[1], MEAN_CAR_DIMS[2], MEAN_CAR_DIMS[0]])  # prior on (x, y, z) axes
+        ext = hi - lo
+        for a in (0, 2):
+            if ext[a] < 0.6 * d[a]:  # only one face seen: extend away from the camera
+                if cam_loc[a] < (lo[a] + hi[a]) / 2:
+                    hi[a] = lo[a] + d[a]
+                else:
+                    lo[a] = hi[a] - d[a]
+        height = max(G.CAMERA_HEIGHT - lo[1], 0.6 * d[1]) if ext[1] >= 0.3 else d[1]
+        dims[i] = [hi[2] - lo[2], hi[0] - lo[0], height]
+        centre = R @ np.array([(lo[0] + hi[0]) / 2, 0.0, (lo[2] + hi[2]) / 2])
+        pos[:, i, 0], pos[:, i, 2] = centre[0], centre[2]
+        pos[:, i, 1] = G.CAMERA_HEIGHT - dims[i, 2] / 2
+    return pos, yaw, dims
+
+
+def localization_errors(win: Window, pos, dims) -> dict:
+    """Table 4.3's errors per car: translation (mean over frames of the centre distance, m) and
+    dimension (norm of the (l, w, h) difference, m); arrays (N,)."""
+    t_err = np.linalg.norm(np.asarray(pos) - win.true_pos, axis=-1).mean(axis=0)
+    d_err = np.linalg.norm(np.asarray(dims) - win.true_dims, axis=-1)
+    return {"t": t_err, "dim": d_err}

@@ -1,0 +1,132 @@
+"""Chapter 4 localization: score mixtures (eq 4.16), energies (eq 4.15–4.19), MH and L-BFGS."""
+
+import numpy as np
+import pytest
+import torch
+
+from navlit.occlusion import association as A, detection as D, localization as Lz, model as M, scenes as S
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def window():
+    sc = S.make_road_scene(4001, n_frames=6)
+    renders = [S.render(sc, t) for t in range(sc.n_frames)]
+    tracks = S.simulate_tracks(sc, n_points=400, renders=renders)
+    win = Lz.make_window(sc, tracks, 2, 3, renders=renders)
+    theta0, layout = Lz.initialise(win)
+    return win, theta0, layout
+
+
+def test_score_mixture_fit_recovers_a_known_mixture(rng):
+    mu = np.array([[100.0, 50.0, 180.0, 110.0], [120.0, 40.0, 215.0, 118.0]])
+    Lam = np.stack([np.diag([60.0, 40.0, 70.0, 50.0]), np.diag([90.0, 30.0, 80.0, 60.0])])
+    Lam[0, 0, 2] = Lam[0, 2, 0] = 20.0
+    true = D.ScoreGMM(A=np.array([1.0, 0.6]), mu=mu, Lam=Lam)
+    boxes = np.concatenate([m + rng.normal(0, 8.0, (120, 4)) for m in mu])
+    scores = D.gmm_scores(boxes, true)
+    fit = D.fit_score_gmm(boxes, scores)
+    assert fit.rms < 1e-3
+    np.testing.assert_allclose(D.gmm_scores(boxes, fit), scores, atol=5e-3)
+    assert np.all(fit.mu[:, 2] >= fit.mu[:, 0]) and np.all(np.linalg.eigvalsh(fit.Lam) > 0)
+    with pytest.raises(ValueError, match="x_max > x_min"):
+        D.fit_score_gmm(boxes[:, [2, 1, 0, 3]], scores)
+
+
+def test_nms_and_iou():
+    b = np.array([[0, 0, 10, 10], [1, 1, 11, 11], [20, 20, 30, 30]], float)
+    assert D.iou(b[:1], b[:1])[0, 0] == pytest.approx(1.0)
+    assert D.iou(b[:1], b[2:])[0, 0] == 0.0
+    np.testing.assert_array_equal(D.nms(b, [0.9, 0.8, 0.5]), [0, 2])
+
+
+def test_state_round_trip(window):
+    win, theta0, layout = window
+    pos, yaw, dims = Lz.state_to_numpy(theta0, layout)
+    np.testing.assert_allclose(Lz._pack_state(pos, yaw, dims, layout), theta0, atol=1e-12)
+    assert pos.shape == (win.n_frames, win.n_cars, 3)
+    np.testing.assert_allclose(pos[..., 1] + dims[None, :, 2] / 2, 1.65)  # cars stand on the road
+    static = ~win.dynamic
+    assert np.all(pos[:, static] == pos[:1, static])  # parked cars do not move
+    assert sum(len(b) for b in layout.blocks()) == layout.size
+
+
+def test_track_energy_matches_the_numpy_model(window):
+    """With ρ(E) ≈ E (τ → ∞) the torch E_track equals eq (4.15) assembled from the numpy model."""
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig(tau_px=1e7, rho_bg=0.0)
+    with torch.no_grad():
+        e = float(Lz.energy_terms(torch.as_tensor(theta0), win, layout, cfg)["track"])
+    pos, yaw, dims = Lz.state_to_numpy(theta0, layout)
+    ref = 0.0
+    for f in range(1, win.n_frames):
+        rows = np.flatnonzero(win.pair_frame == f)
+        mc = [pos[k] @ win.cam_R[k].T + win.cam_t[k] for k in (f - 1, f)]
+        yc = [yaw[k] - win.cam_yaw[k] for k in (f - 1, f)]
+        covs = M.sigma_from_dimensions(dims, yc[0])
+        go = S.GivenObjects(car=win.cars, pos_prev=mc[0], yaw_prev=yc[0], pos_cur=mc[1], yaw_cur=yc[1], dims=dims)
+        R, tv = go.motions()
+        prev, cur = win.prev[rows], win.cur[rows]
+        lam, w = M.reflection_nodes(M.pixel_rays(prev, win.K), mc[0], covs, n=cfg.n_depth, near=0.5)
+        T = np.stack([M.transmission_approx(prev, lam[:, i], mc[0], covs, win.K) for i in range(win.n_cars)], 1)
+        E = A.reprojection_error(prev, cur, np.maximum(lam, 0.5), win.K, R, tv)
+        E = np.where(np.isfinite(E), E, 0.0)
+        ref += (w * T * E * win.cand[rows][..., None]).sum()
+    assert e == pytest.approx(ref, rel=1e-6)
+
+
+@pytest.mark.parametrize("terms", ["track+detect", "trackNoOcc+detectNoOcc"])
+def test_energy_gradient_matches_finite_differences(window, terms):
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig().with_terms(terms)
+    rng = np.random.default_rng(3)
+    theta = theta0 + rng.normal(0, 0.05, theta0.shape)
+    th = torch.tensor(theta, requires_grad=True)
+    Lz.energy(th, win, layout, cfg).backward()
+    g = th.grad.numpy()
+    f = lambda x: float(Lz.energy(torch.as_tensor(x), win, layout, cfg))
+    idx = rng.choice(len(theta), 8, replace=False)
+    h = 1e-6
+    for k in idx:
+        e = np.zeros_like(theta)
+        e[k] = h
+        fd = (f(theta + e) - f(theta - e)) / (2 * h)
+        assert g[k] == pytest.approx(fd, rel=2e-4, abs=1e-3 * max(1.0, abs(fd)))
+
+
+def test_occlusion_widens_the_detection_term(window):
+    win, theta0, layout = window
+    with torch.no_grad():
+        on = float(Lz.energy_terms(torch.as_tensor(theta0), win, layout, Lz.EnergyConfig())["detect"])
+        off = float(Lz.energy_terms(torch.as_tensor(theta0), win, layout,
+                                    Lz.EnergyConfig(occ_detect=False))["detect"])
+    assert on <= off  # a widened covariance never lowers a Gaussian score's reach
+
+
+def test_optimisers_lower_the_energy_and_are_deterministic(window):
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig()
+    th_m, tr_m = Lz.metropolis_hastings(win, layout, theta0, cfg, n_iter=40, seed=1)
+    th_m2, _ = Lz.metropolis_hastings(win, layout, theta0, cfg, n_iter=40, seed=1)
+    np.testing.assert_array_equal(th_m, th_m2)
+    assert np.all(np.diff(tr_m[:, 1]) <= 0) and tr_m[-1, 1] <= tr_m[0, 1]
+    th_l, tr_l = Lz.lbfgs(win, layout, theta0, cfg, max_iter=15)
+    assert tr_l[-1, 1] < tr_l[0, 1]
+    assert float(Lz.energy(torch.as_tensor(th_l), win, layout, cfg)) == pytest.approx(tr_l[-1, 1])
+    pos, _, dims = Lz.state_to_numpy(th_l, layout)
+    err = Lz.localization_errors(win, pos, dims)
+    assert err["t"].shape == (win.n_cars,) and np.all(np.isfinite(err["t"]))
+
+
+def test_point_cloud_fit_returns_cuboids(window):
+    win, theta0, layout = window
+    pos, yaw, dims = Lz.point_cloud_fit(win, layout, theta0)
+    assert pos.shape == (win.n_frames, win.n_cars, 3) and np.all(dims > 0)
+
+
+def test_bad_window_raises():
+    sc = S.make_road_scene(4001, n_frames=4)
+    tracks = S.simulate_tracks(sc, n_points=50)
+    with pytest.raises(ValueError, match="does not fit"):
+        Lz.make_window(sc, tracks, 2, 5)
