@@ -61,7 +61,7 @@ class EnergyConfig:
     occ_track: bool = True
     occ_detect: bool = True
     tau_px: float = 4.0  # robust scale of the reprojection error
-    rho_bg: float = 16.0 * float(np.log(5.0))  # background cost = ρ(E = (2τ)²)
+    rho_bg: float = 16.0 * float(np.log(2.0))  # background cost = ρ(E = τ²); chosen on validation windows
     c_occ: float = 0.5  # occlusion covariance: ρ_i = Θ × c_occ × box width / height (px)
     sigma_acc: float = 0.05  # m per frame², E_dyn
     sigma_yaw_rate: float = 0.02  # rad per frame, E_dyn
