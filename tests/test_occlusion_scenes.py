@@ -173,3 +173,23 @@ def test_bad_input_raises(scene):
         A.association_scores(pair.prev, pair.cur, sc.K, go.pos_prev, go.covs, R, tv, sigma_px=0)
     with pytest.raises(ValueError, match="orthonormal"):
         A.association_scores(pair.prev, pair.cur, sc.K, go.pos_prev, go.covs, 2 * R, tv)
+
+
+def test_meshcat_scene_of_translucent_ellipsoids(scene):
+    import umsgpack
+
+    from navlit.occlusion import plots
+
+    sc, renders, tr = scene
+    cp, cy = S.cars_in_camera(sc, 1)
+    front = G.box_corners(cp, sc.car_dims, cy)[..., 2].min(1) > 1.0
+    pts = np.c_[np.zeros(5), np.ones(5), np.linspace(5, 20, 5)]
+    view = plots.road_scene_3d(cp[front], sc.car_dims[front], cy[front], points=pts, n_rays=3)
+    cmds = [umsgpack.unpackb(c) for c in view.commands()]
+    objs = [c for c in cmds if c["type"] == "set_object"]
+    ells = [c for c in objs if "ellipsoid" in c["path"]]
+    assert len(ells) == front.sum()
+    mat = ells[0]["object"]["materials"][0]
+    assert mat["transparent"] and mat["opacity"] < 1
+    assert any("frustum" in c["path"] for c in objs) and any("rays" in c["path"] for c in objs)
+    assert "<iframe" in view.iframe()

@@ -25,7 +25,7 @@ import json
 import time
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from .. import config
 from ..occlusion import association as A

@@ -29,18 +29,18 @@ def two_ellipsoid_figure(means, covs, rays, lam, labels=("object 1", "object 2")
     transmission; (c) the association density eq (4.11) of each object along that ray."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1.1, 1.3, 1.3]})
-    zmax = lam.max()
-    X, Z, F = _grid_xz(means, covs, (-4, 4, 0, zmax), y=means[0, 1])
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1.0, 1.3, 1.3]})
+    lo, hi = lam.min(), lam.max()
+    xs = np.r_[means[:, 0] - 3, means[:, 0] + 3]
+    X, Z, F = _grid_xz(means, covs, (xs.min(), xs.max(), lo, hi), y=means[0, 1])
     ax[0].pcolormesh(X, Z, np.minimum(F, 1), cmap="Greys", vmin=0, vmax=1.2, shading="auto")
     for k, r in enumerate(rays):
         ax[0].plot(lam * r[0], lam * r[2], color=viz.COLORS["vermillion"] if k == 0 else viz.COLORS["sky"],
                    lw=1.5 if k == 0 else 0.8)
     for i, m in enumerate(means):
         ax[0].annotate(labels[i], (m[0], m[2]), color=OBJ_COLORS[i], ha="center", fontweight="bold")
-    ax[0].plot(0, 0, "k^", ms=8)
-    ax[0].set(xlabel="x (m)", ylabel="z, depth (m)", title="occupancy $f_{occ}$ (top view) and rays")
-    ax[0].set_aspect("equal")
+    ax[0].set(xlabel="x (m)", ylabel="z, depth (m)", title="occupancy $f_{occ}$ (top view), rays",
+              xlim=(xs.min(), xs.max()), ylim=(lo, hi))
     ray = rays[:1]
     refl = M.reflection_density(ray, lam, means, covs)[0]
     T_ex = M.transmission_exact(ray, lam, means, covs)[0]
@@ -163,7 +163,7 @@ def detection_fit_figure(label_img, n_cars, candidates, scores, gmm, car_box):
     from .detection import gmm_scores
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.6), gridspec_kw={"width_ratios": [1.6, 1]})
-    scene_image(ax[0], label_img, n_cars, "candidate boxes before NMS (colour: score) and fitted means μ_k")
+    scene_image(ax[0], label_img, n_cars, "scored boxes (colour: score); fitted $\\mu_k$ (red)")
     cmap = plt.get_cmap("viridis")
     for b, sc in sorted(zip(candidates, scores), key=lambda z: z[1]):
         ax[0].add_patch(plt.Rectangle(b[:2], b[2] - b[0], b[3] - b[1], fill=False, ec=cmap(min(sc, 1.0)), lw=0.7))
@@ -223,7 +223,7 @@ _C2M = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 def road_scene_3d(centres, dims, yaws, K=G.KITTI_K, size=G.KITTI_SIZE, points=None, point_colors=None,
                   n_rays: int = 40, opacity: float = 0.35, axis_scale: float = M.AXIS_SCALE, height: int = 460,
-                  seed: int = 0, boxes=True, car_ids=None):
+                  seed: int = 0, boxes=True, car_ids=None, centre_depth: float = 16.0):
     """A meshcat scene (static HTML) of one frame: cars as translucent ellipsoids (eq 4.1) with their
     cuboids as wireframes, the camera and its frustum, the road, and rays to some of the tracked
     ``points`` (camera-frame 3D, coloured by their association). Car ``k`` gets colour
@@ -237,8 +237,8 @@ def road_scene_3d(centres, dims, yaws, K=G.KITTI_K, size=G.KITTI_SIZE, points=No
     w = np.asarray(yaws, float)
     S = M.sigma_from_dimensions(d, w, axis_scale)
     road_y = G.CAMERA_HEIGHT
-    scene["road"].set_object(g.Box([90.0, 16.0, 0.02]), g.MeshLambertMaterial(color=0xDDDDDD))
-    scene["road"].set_transform(tf.translation_matrix(_to_meshcat([0.0, road_y + 0.01, 40.0])))
+    scene["world/road"].set_object(g.Box([90.0, 16.0, 0.02]), g.MeshLambertMaterial(color=0xDDDDDD))
+    scene["world/road"].set_transform(tf.translation_matrix(_to_meshcat([0.0, road_y + 0.01, 40.0])))
     for i in range(len(c)):
         ev, vec = np.linalg.eigh(S[i])
         T = np.eye(4)
@@ -249,17 +249,17 @@ def road_scene_3d(centres, dims, yaws, K=G.KITTI_K, size=G.KITTI_SIZE, points=No
         T[:3, 3] = _to_meshcat(c[i])
         cid = i if car_ids is None else int(car_ids[i])
         colour = int(OBJ_COLORS[cid % len(OBJ_COLORS)][1:], 16)
-        scene[f"cars/{i}/ellipsoid"].set_object(
+        scene[f"world/cars/{i}/ellipsoid"].set_object(
             g.Ellipsoid(np.sqrt(ev)), g.MeshLambertMaterial(color=colour, opacity=opacity, transparent=True))
-        scene[f"cars/{i}/ellipsoid"].set_transform(T)
+        scene[f"world/cars/{i}/ellipsoid"].set_transform(T)
         if boxes:
             corners = _to_meshcat(G.box_corners(c[i:i + 1], d[i:i + 1], w[i:i + 1])[0])
             edges = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
             seg = np.concatenate([corners[list(e)] for e in edges]).T.astype(np.float32)
-            scene[f"cars/{i}/cuboid"].set_object(g.LineSegments(g.PointsGeometry(seg),
+            scene[f"world/cars/{i}/cuboid"].set_object(g.LineSegments(g.PointsGeometry(seg),
                                                                 g.LineBasicMaterial(color=colour)))
     # camera: a small box and the frustum to 8 m
-    scene["camera/body"].set_object(g.Box([0.3, 0.3, 0.3]), g.MeshLambertMaterial(color=0x222222))
+    scene["world/camera/body"].set_object(g.Box([0.3, 0.3, 0.3]), g.MeshLambertMaterial(color=0x222222))
     Kinv = np.linalg.inv(K)
     W, H = size
     far = 8.0
@@ -268,16 +268,18 @@ def road_scene_3d(centres, dims, yaws, K=G.KITTI_K, size=G.KITTI_SIZE, points=No
     seg = []
     for k in range(4):
         seg += [np.zeros(3), fr[k], fr[k], fr[(k + 1) % 4]]
-    scene["camera/frustum"].set_object(g.LineSegments(g.PointsGeometry(np.array(seg).T.astype(np.float32)),
+    scene["world/camera/frustum"].set_object(g.LineSegments(g.PointsGeometry(np.array(seg).T.astype(np.float32)),
                                                       g.LineBasicMaterial(color=0x000000)))
     if points is not None and len(points):
         P = np.asarray(points, float)
         rng = np.random.default_rng(seed)
         pick = rng.choice(len(P), min(n_rays, len(P)), replace=False)
         cols = np.asarray(point_colors if point_colors is not None else np.full((len(P), 3), 0.2), float)
-        scene["points"].set_object(g.PointCloud(_to_meshcat(P).T.astype(np.float32), cols.T.astype(np.float32),
+        scene["world/points"].set_object(g.PointCloud(_to_meshcat(P).T.astype(np.float32), cols.T.astype(np.float32),
                                                 size=0.12))
         seg = np.concatenate([[np.zeros(3), _to_meshcat(P[k])] for k in pick]).T.astype(np.float32)
-        scene["rays"].set_object(g.LineSegments(g.PointsGeometry(seg), g.LineBasicMaterial(color=0xD55E00)))
-    scene.set_camera([-6.0, 4.0, 9.0])
+        scene["world/rays"].set_object(g.LineSegments(g.PointsGeometry(seg), g.LineBasicMaterial(color=0xD55E00)))
+    # meshcat's camera orbits the origin: put the origin ``centre_depth`` metres ahead of the camera
+    scene["world"].set_transform(tf.translation_matrix([-centre_depth, 0.0, 0.0]))
+    scene.set_camera([-centre_depth - 2.0, 9.0, 11.0])
     return scene
