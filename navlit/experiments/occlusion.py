@@ -11,8 +11,8 @@ thesis). Per sequence:
   fractions of foreground points (points on the given cars) wrongly associated, pooled per
   sequence, on the four subsets of Table 4.2;
 * **localization** — one window of ``--window`` frames: the point-cloud cuboid fit, the
-  initialisation, and L-BFGS on the four energy combinations of Table 4.3; Metropolis–Hastings too
-  on the first ``--mh-windows`` windows. Errors per car (translation, dimensions, metres).
+  initialisation, and L-BFGS (``--max-iter`` iterations) on the four energy combinations of Table
+  4.3; Metropolis–Hastings too on the first ``--mh-windows`` windows. Errors per car (translation, dimensions, metres).
 
 Writes ``association.json`` and ``localization.json``. Each sequence is checkpointed under
 ``_build/checkpoints/occlusion/``: a killed run restarted with the same command continues.
@@ -44,8 +44,9 @@ def add_arguments(p) -> None:
     p.add_argument("--frames", type=int, default=12, help="frames per sequence (default 12)")
     p.add_argument("--pair-step", type=int, default=None, help="use every k-th frame pair (default 2 full, 5 else)")
     p.add_argument("--window", type=int, default=5, help="frames per localization window (default 5)")
-    p.add_argument("--mh-windows", type=int, default=None, help="windows also solved by MH (default 5 full, 0 else)")
-    p.add_argument("--mh-iter", type=int, default=2000, help="MH iterations per window (default 2000)")
+    p.add_argument("--mh-windows", type=int, default=None, help="windows also solved by MH (default 3 full, 0 else)")
+    p.add_argument("--mh-iter", type=int, default=1000, help="MH iterations per window (default 1000)")
+    p.add_argument("--max-iter", type=int, default=60, help="L-BFGS iterations per window (default 60)")
     p.add_argument("--part", choices=("all", "association", "localization"), default="all")
 
 
@@ -217,7 +218,7 @@ def summarise_localization(per_seq: list) -> dict:
 
 # ----------------------------------------------------------------------------- driver
 def _checkpoint_dir(args) -> "Path":
-    key = json.dumps({k: getattr(args, k) for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter")},
+    key = json.dumps({k: getattr(args, k) for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter", "max_iter")},
                      sort_keys=True)
     d = config.REPO_ROOT / "_build" / "checkpoints" / "occlusion" / hashlib.sha1(key.encode()).hexdigest()[:10]
     d.mkdir(parents=True, exist_ok=True)
@@ -238,7 +239,7 @@ def run(args) -> None:
     torch.set_num_threads(1)
     n_seq = args.sequences or (35 if args.full else 3)
     args.pair_step = args.pair_step or (2 if args.full else 5)
-    args.mh_windows = args.mh_windows if args.mh_windows is not None else (5 if args.full else 0)
+    args.mh_windows = args.mh_windows if args.mh_windows is not None else (3 if args.full else 0)
     seeds = S.test_set_seeds(n_seq)
     ck = _checkpoint_dir(args)
     common = {"sequences": n_seq, "frames": args.frames, "synthetic": True,
@@ -259,7 +260,8 @@ def run(args) -> None:
         t0 = time.perf_counter()
         per_seq = [_cached(ck / f"loc_{s}.json",
                            lambda s=s, k=k: localization_sequence(s, args.frames, args.window,
-                                                                  args.mh_iter if k < args.mh_windows else 0))
+                                                                  args.mh_iter if k < args.mh_windows else 0,
+                                                                  max_iter=args.max_iter))
                    for k, s in enumerate(tqdm(seeds, desc="localization"))]
         wall = time.perf_counter() - t0
         data = {**common, "window": args.window, "methods": LOC_METHODS, "energy": Lz.EnergyConfig().__dict__,
