@@ -129,3 +129,17 @@ def test_quad_rejects_skew_and_camera_rejects_non_rotation():
         RD.Quad([0, 0, 0], [1, 0, 0], [1, 1, 0], np.zeros((2, 2, 3), np.uint8))
     with pytest.raises(ValueError, match="rotation"):
         RD.Camera(M.intrinsics(), 2 * np.eye(3), [0, 0, 0])
+
+
+def test_meshcat_scene_has_cameras_markers_rays_points(rng):
+    from navlit.mutloc import scene3d
+
+    rig = M.random_rig(rng, 2, 2)
+    c = M.solve(*rig.args)[0]
+    sc = scene3d.mutloc_scene(rig.pts_q, rig.pts_p, c.R, c.t, rig.K_p, rig.K_q, R_true=rig.R, t_true=rig.t,
+                              points=rng.normal(size=(20, 3)) + [0, 0, 2])
+    html = sc.html()
+    # 3 frusta + 4 markers + 2 ray sets + points, plus the camera placement and the root transform
+    assert len(sc.commands()) >= 10 and "handle_command_bytearray" in html
+    seg = scene3d.frustum_segments(rig.K_p, (960, 540), np.eye(3), np.zeros(3), depth=0.5)
+    assert seg.shape == (16, 3) and np.allclose(seg[1::4][:, 2], 0.5)

@@ -164,7 +164,7 @@ def grid_sweep(repeats: int, *, xs=GRID_X_FT, zs=GRID_Z_FT, seed: int = 0, progr
         if ck is not None:
             with ck.open("a") as fh:
                 fh.write(json.dumps(r) + "\n")
-    return {"records": records, "summary": summarize_grid(records),
+    return {"records": records, "summary": summarize_grid(records), "resumed_records": len(done),
             "setup": {"x_ft": list(xs), "z_ft": list(zs), "repeats": repeats, "f_px": 500, "image": [960, 540],
                       "camera_height_m": 0.4, "yaw_jitter_deg": 10, "room": "2.6 m wide, floor+4 walls textured"}}
 
@@ -182,7 +182,8 @@ def summarize_grid(records) -> dict:
             "succeeded": len(ok), "frames": len(vals)}
     for name in RECON_METHODS:
         vals = [r["reconstruction"].get(name) for r in records if r["reconstruction"]]
-        ok = [v["mean_nn_m"] for v in vals if v is not None and v["mean_nn_m"] is not None]
+        ok = [v["mean_nn_m"] for v in vals if v is not None and v["mean_nn_m"] is not None
+              and np.isfinite(v["mean_nn_m"])]
         out["reconstruction"][name] = {"mean_nn_m": float(np.mean(ok)) if ok else None, "frames": len(ok)}
     return out
 
@@ -222,7 +223,8 @@ def run(args) -> None:
         elif part == "grid":
             reps = args.repeats or (3 if args.full else 1)
             data = grid_sweep(reps, seed=args.seed, checkpoint=True)
-            prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[args.seed], repeats=reps)
+            prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[args.seed], repeats=reps,
+                              resumed_records=data["resumed_records"])
             path = write_result(args.out / "grid.json", data, prov)
             for name, v in data["summary"]["localization"].items():
                 print(f"{name:15s} median trans {v['median_trans_m']} m, rot {v['median_rot_deg']} deg "
