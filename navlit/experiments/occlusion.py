@@ -240,7 +240,7 @@ def run(args) -> None:
     n_seq = args.sequences or (35 if args.full else 3)
     args.pair_step = args.pair_step or (2 if args.full else 5)
     args.mh_windows = args.mh_windows if args.mh_windows is not None else (3 if args.full else 0)
-    seeds = S.test_set_seeds(n_seq)
+    seeds = S.test_set_seeds(n_seq, base=4000 + args.seed)  # --seed 0: the test set
     ck = _checkpoint_dir(args)
     common = {"sequences": n_seq, "frames": args.frames, "synthetic": True,
               "note": "synthetic KITTI-like sequences from navlit.occlusion.scenes; KITTI raw is not used"}
