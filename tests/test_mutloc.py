@@ -222,3 +222,13 @@ def test_rotation_error_eq_3_31(rng):
     D = Rotation.from_rotvec([0.0, 0.0, np.radians(7.0)]).as_matrix()
     assert M.rotation_error_deg(R, R @ D) == pytest.approx(7.0)
     assert M.rotation_error_deg(R, R) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_octic_inspection_contains_true_range(rng):
+    rig = M.random_rig(rng, 2, 1)
+    o = M.octic(*rig.args)
+    gamma1 = np.linalg.norm(rig.R.T @ (rig.pts_q[0] - rig.t))
+    assert o.template == "21" and o.lower <= gamma1 <= o.upper
+    assert np.min(np.abs(o.roots - gamma1)) < 1e-8 * gamma1
+    with pytest.raises(ValueError, match="exactly three"):
+        M.octic(*M.random_rig(rng, 2, 2).args)

@@ -71,6 +71,46 @@ def stability(r) -> dict:
             "n": len(ang), "candidates_mean": float(sol.count.mean())}
 
 
+def stability_errors(n: int, seed: int = 0, splits=((2, 1), (1, 2), (2, 2), (3, 0))) -> dict:
+    """Rotation error (rad) of the closest candidate on ``n`` noise-free instances per split."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for n_q, n_p in splits:
+        r = random_rigs(rng, n, n_q, n_p)
+        sol = M.solve_batch(*_args(r))
+        out[M.split_name(n_q, n_p)] = _closest(sol.R, sol.t, r["R"], r["t"])[0]
+    return out
+
+
+def split_accuracy(n_rigs: int, seed: int = 0,
+                   splits=((2, 1), (1, 2), (3, 0), (0, 3), (2, 2), (3, 2), (4, 4), (5, 5))) -> str:
+    """Markdown table: for every split, the worst (over ``n_rigs`` noise-free random rigs) error of
+    the candidate closest to the truth, through :func:`navlit.mutloc.solve`."""
+    rng = np.random.default_rng(seed)
+    lines = ["| split | method | worst error of the closest candidate (max abs, R and t) |", "|---|---|---|"]
+    for n_q, n_p in splits:
+        worst = 0.0
+        for _ in range(n_rigs):
+            g = M.random_rig(rng, n_q, n_p)
+            worst = max(worst, min(max(np.abs(c.R - g.R).max(), np.abs(c.t - g.t).max()) for c in M.solve(*g.args)))
+        method = "essential (3.30)" if n_q + n_p >= 8 else "triples"
+        lines.append(f"| {M.split_name(n_q, n_p)} | {method} | {worst:.1e} |")
+    return "\n".join(lines)
+
+
+def markdown(rows, metrics=None) -> str:
+    """Benchmark rows as a Markdown table (metric, value, unit, peer/notes)."""
+    lines = ["| metric | value | unit | notes |", "|---|---|---|---|"]
+    for r in rows:
+        if metrics is not None and r["metric"] not in metrics:
+            continue
+        v = r["value"]
+        v = "–" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+        note = r.get("peer") or r.get("mode") or r.get("note") or r.get("split") or ""
+        lines.append(f"| `{r['metric']}` | {v} | {r['unit']} | {note} |")
+    return "\n".join(lines)
+
+
 def _peer_stability(solve_one, r, n) -> dict:
     """Stability of a per-call peer returning a list of (R, t) in our convention."""
     angs, fails = [], 0

@@ -20,8 +20,8 @@ def problem_diagram(ax, gammas=True):
     M3, M4 on p, the rays γᵢ p̂ᵢ / γᵢ q̂ᵢ, and the transform q = R p + t."""
     import matplotlib.patches as mp
 
-    cp, cq = np.array([0.0, 0.0]), np.array([3.0, 0.6])
-    M = {"M_1": cq + [-0.25, 0.35], "M_2": cq + [-0.25, -0.35], "M_3": cp + [0.25, 0.4], "M_4": cp + [0.25, -0.4]}
+    cp, cq = np.array([0.0, 0.0]), np.array([3.6, 0.3])
+    M = {"M_1": cq + [-0.2, 0.6], "M_2": cq + [-0.2, -0.6], "M_3": cp + [0.2, 0.6], "M_4": cp + [0.2, -0.6]}
     for c, ang, col, lab in ((cp, 0.0, COLORS["blue"], "$C_p$, frame $\\{p\\}$"),
                              (cq, 180 + 11, COLORS["orange"], "$C_q$, frame $\\{q\\}$")):
         a = np.radians(ang)
@@ -38,15 +38,16 @@ def problem_diagram(ax, gammas=True):
         src = cp if k < 2 else cq
         ax.plot([src[0], X[0]], [src[1], X[1]], "--", color=col, lw=1)
         if gammas:
-            mid = src + 0.55 * (X - src)
+            mid = src + 0.75 * (X - src)
             hat = "\\hat{p}" if k < 2 else "\\hat{q}"
-            ax.text(mid[0], mid[1] + (0.08 if k % 2 == 0 else -0.2), f"$\\gamma_{k + 1}{hat}_{k + 1}$", fontsize=9,
+            ax.text(mid[0], mid[1] + (0.1 if k % 2 == 0 else -0.25), f"$\\gamma_{k + 1}{hat}_{k + 1}$", fontsize=10,
                     ha="center", color=col)
-    ax.annotate("", cq, cp, arrowprops=dict(arrowstyle="-|>", color="0.4", lw=1, connectionstyle="arc3,rad=-0.35"))
-    ax.text(1.5, -0.75, "$\\mathbf{q} = R\\,\\mathbf{p} + \\mathbf{t}$", ha="center", color="0.3")
+    ax.annotate("", cq + [0, -0.9], cp + [0, -0.9], arrowprops=dict(arrowstyle="-|>", color="0.4", lw=1,
+                                                                    connectionstyle="arc3,rad=0.25"))
+    ax.text(1.8, -1.45, "$\\mathbf{q} = R\\,\\mathbf{p} + \\mathbf{t}$", ha="center", color="0.3")
     ax.set_aspect("equal")
-    ax.set_xlim(-0.9, 3.9)
-    ax.set_ylim(-1.2, 1.4)
+    ax.set_xlim(-1.0, 4.6)
+    ax.set_ylim(-1.6, 1.2)
     ax.axis("off")
 
 

@@ -33,7 +33,7 @@ from .geometry import bearings, check_intrinsics
 from .orientation import _arun3
 from .roots import _real_roots_ws, _root_bound
 
-__all__ = ["Candidate", "BatchSolution", "NoValidRootError", "solve", "solve_batch", "solve_essential",
+__all__ = ["Candidate", "BatchSolution", "NoValidRootError", "Octic", "octic", "solve", "solve_batch", "solve_essential",
            "refine", "reprojection_error", "triples", "split_name"]
 
 T21, T30 = 0, 1
@@ -632,6 +632,40 @@ def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refin
         top = [_refine(c, pts_q, pts_p, uv_p, uv_q, K_p, K_q) for c in cands[:3]]
         cands = sorted(top, key=lambda c: c.error) + cands[3:]
     return cands
+
+
+@dataclass(frozen=True)
+class Octic:
+    """The degree-8 polynomial (3.17) of a three-marker problem and its admissible real roots."""
+
+    coef: np.ndarray     # k0 … k8, ascending powers of the first range
+    lower: float         # eq (3.25) lower bound on it (0 for P3P)
+    upper: float         # law-of-sines upper bound
+    roots: np.ndarray    # real roots in [lower, upper]
+    template: str        # "21" or "30"
+
+
+def octic(pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> Octic:
+    """The octic (3.17) of a problem with exactly three markers (the first triple of
+    :func:`triples`), for inspection: coefficients, root bounds and real roots."""
+    pts_q, pts_p, uv_p, uv_q, K_p, K_q = _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
+    if len(pts_q) + len(pts_p) != 3:
+        raise ValueError(f"octic() needs exactly three markers, got {len(pts_q)} + {len(pts_p)}")
+    kk = np.concatenate([pts_q, pts_p])
+    bb = np.concatenate([bearings(uv_p, K_p).reshape(-1, 3), bearings(uv_q, K_q).reshape(-1, 3)])
+    tmpl, i, j, l = triples(len(pts_q), len(pts_p))[0]
+    ki, kj, kl, bi, bj, bl = kk[i], kk[j], kk[l], bb[i], bb[j], bb[l]
+    w12, d12 = np.sum((bi - bj) ** 2), np.sum((ki - kj) ** 2)
+    if tmpl == T21:
+        coef = np.array(_octic.octic_21(w12, d12, bj @ kl, kj @ bl, kl @ kl, kj @ kj, bi @ kl, ki @ bl, ki @ ki))
+        lower = float(np.linalg.norm(kl))
+    else:
+        coef = np.array(_octic.octic_30(w12, np.sum((bj - bl) ** 2), np.sum((bi - bl) ** 2), d12,
+                                        np.sum((kj - kl) ** 2), np.sum((ki - kl) ** 2)))
+        lower = 0.0
+    upper = float(np.sqrt(d12 / (w12 * (1 - 0.25 * w12))))
+    from .roots import real_roots
+    return Octic(coef, lower, upper, real_roots(coef, lower, upper), "21" if tmpl == T21 else "30")
 
 
 def reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> float:
