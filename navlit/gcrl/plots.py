@@ -89,11 +89,11 @@ def summary_rows(results: dict, level: float = 0.9) -> list[dict]:
             h = r["history"]
             hit = first_epoch_reaching(h, level)
             rows.append({"method": key, "seed": r["seed"], "epochs": f"{r['epochs_done']}/{r['epochs_planned']}",
-                         "first epoch ≥ %.1f" % level: hit["epoch"] if hit else None,
-                         "rewards counted": hit["reward_computations"] if hit else None,
-                         "rewards (thesis formula)": hit["thesis_formula"] if hit else None,
+                         "first ≥ %.1f" % level: hit["epoch"] if hit else None,
+                         "rewards there": hit["reward_computations"] if hit else None,
+                         "formula there": hit["thesis_formula"] if hit else None,
                          "final success": h[-1]["success_rate"] if h else None,
-                         "final distance (m)": h[-1]["distance"] if h else None,
+                         "final dist. (m)": h[-1]["distance"] if h else None,
                          "hours": h[-1]["wall_s"] / 3600 if h else None})
     return rows
 
