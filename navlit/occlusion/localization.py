@@ -39,7 +39,7 @@ import torch
 from . import geometry as G
 from .detection import fit_score_gmm
 from .model import AXIS_SCALE, K_OCC, ZETA_HALF_WIDTH, reflection_constant
-from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, cars_in_camera, detect, frame_pair
+from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, detect, frame_pair
 
 __all__ = ["EnergyConfig", "TERMS", "Window", "Layout", "make_window", "initialise", "unpack", "energy",
            "energy_terms", "metropolis_hastings", "lbfgs", "point_cloud_fit", "localization_errors",
