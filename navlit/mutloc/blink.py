@@ -21,7 +21,7 @@ import numpy as np
 from . import geometry as G
 from . import render as RD
 
-__all__ = ["BlinkVideo", "blink_video", "difference_blobs", "BlinkTracker", "track_video", "score"]
+__all__ = ["BlinkVideo", "blink_video", "difference_blobs", "BlinkTracker", "track_video", "score", "live_run"]
 
 
 @dataclass
@@ -161,3 +161,10 @@ def score(video: BlinkVideo, reported, *, radius: float = 6.0, warmup: int | Non
     n = max(len(reported) - warmup, 1)
     return {"hit_rate": hits / max(total, 1), "false_alarms_per_frame": fa / n, "frames": n,
             "led_frames": total}
+
+
+def live_run(n_frames: int, seed: int = 0, **video_kw):
+    """Render a video, track it with the default tracker and score it: (video, reported, score)."""
+    video = blink_video(n_frames, seed=seed, **video_kw)
+    reported = track_video(video)
+    return video, reported, score(video, reported)

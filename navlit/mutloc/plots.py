@@ -7,7 +7,7 @@ import numpy as np
 from ..viz import COLORS
 
 __all__ = ["problem_diagram", "octic_plot", "show_frames", "noise_sweep_plot", "grid_error_plot",
-           "table_3_2", "reconstruction_table", "blink_plot", "stability_plot", "METHOD_LABELS"]
+           "table_3_2", "reconstruction_table", "operating_points_table", "blink_plot", "stability_plot", "METHOD_LABELS"]
 
 METHOD_LABELS = {"mutual": "mutual (ours, 2-2)", "mutual_refined": "mutual + refinement",
                  "mutual_all": "mutual, all 4+4 balls", "aruco": "ArUco + IPPE (one-sided)",
@@ -133,8 +133,8 @@ def table_3_2(summary, thesis=None) -> str:
     lines = ["| method | median trans. err. | median rot. err. | poses / frames | thesis (row: trans., rot.) |",
              "|---|---|---|---|---|"]
     for m, v in summary["localization"].items():
-        tr = "–" if v["median_trans_m"] is None else f"{v['median_trans_m']:.3f} m"
-        rot = "–" if v["median_rot_deg"] is None else f"{v['median_rot_deg']:.2f}°"
+        tr = "–" if v["median_trans_m"] is None else f"{v['median_trans_m']:.3g} m"
+        rot = "–" if v["median_rot_deg"] is None else f"{v['median_rot_deg']:.3g}°"
         th = thesis.get(m)
         ths = f"{th[0]}: {th[1]} m, {th[2]}°" if th else ""
         lines.append(f"| {METHOD_LABELS[m]} | {tr} | {rot} | {v['succeeded']} / {v['frames']} | {ths} |")
@@ -151,22 +151,35 @@ def reconstruction_table(recon, thesis=None) -> str:
     return "\n".join(lines)
 
 
-def blink_plot(axes, video, reported, k=None):
-    """(a) a video frame with the LEDs' true positions and the reported tracks, (b) the
-    thresholded difference image of that frame."""
+def operating_points_table(blink_result) -> str:
+    """The blinking-LED operating points (report threshold → hit rate, false alarms) as Markdown."""
+    lines = ["| report threshold | hit rate | false alarms per frame |", "|---|---|---|"]
+    for r in blink_result["operating_points"]:
+        lines.append(f"| {r['report_threshold']} | {r['hit_rate']:.3f} | {r['false_alarms_per_frame']:.3f} |")
+    return "\n".join(lines)
+
+
+def blink_plot(axes, video, reported, k=None, half: int = 70):
+    """(a) a video frame, zoomed on the robot, with the LEDs' true positions and the reported
+    tracks, (b) the difference to the previous frame in the same window."""
     import cv2
 
     k = len(video.frames) // 2 if k is None else k
-    axes[0].imshow(video.frames[k], cmap="gray", origin="upper")
     L = video.leds_uv[k]
-    axes[0].plot(L[:, 0], L[:, 1], "o", mfc="none", mec=COLORS["orange"], ms=12, mew=1.5, label="LEDs (truth)")
+    cx, cy = L.mean(0)
+    h, w = video.frames[k].shape
+    x0, x1 = int(max(cx - 1.6 * half, 0)), int(min(cx + 1.6 * half, w))
+    y0, y1 = int(max(cy - half, 0)), int(min(cy + half, h))
+    axes[0].imshow(video.frames[k][y0:y1, x0:x1], cmap="gray", origin="upper", extent=(x0, x1, y1, y0))
+    axes[0].plot(L[:, 0], L[:, 1], "o", mfc="none", mec=COLORS["orange"], ms=14, mew=1.5, label="LEDs (truth)")
     r = reported[k]
     if len(r):
-        axes[0].plot(r[:, 0], r[:, 1], "+", color=COLORS["sky"], ms=12, mew=2, label="reported tracks")
-    axes[0].legend(loc="lower right", fontsize=8)
-    axes[0].set_title(f"frame {k}")
-    d = cv2.absdiff(video.frames[k], video.frames[k - 1])
-    axes[1].imshow(d, cmap="magma", origin="upper", vmin=0, vmax=120)
+        axes[0].plot(r[:, 0], r[:, 1], "+", color=COLORS["sky"], ms=14, mew=2, label="reported tracks")
+    axes[0].set(xlim=(x0, x1), ylim=(y1, y0))
+    axes[0].legend(loc="upper left", fontsize=8, framealpha=0.8, frameon=True)
+    axes[0].set_title(f"frame {k} (zoomed on robot q)")
+    d = cv2.absdiff(video.frames[k], video.frames[k - 1])[y0:y1, x0:x1]
+    axes[1].imshow(d, cmap="magma", origin="upper", vmin=0, vmax=120, extent=(x0, x1, y1, y0))
     axes[1].set_title("$|I_t - I_{t-1}|$")
     for ax in axes:
         ax.set_xticks([])

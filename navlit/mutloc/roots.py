@@ -62,7 +62,7 @@ def _split(a, b):
     return 0.5 * (a + b)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _safe_newton(c, n, a, b, fa, fb, flat_a, flat_b, step_tol):
     """The root of f (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
     Newton's method, bisecting whenever Newton would leave the bracket or fails to halve the

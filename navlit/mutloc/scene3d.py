@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TO_MESHCAT", "frustum_segments", "mutloc_scene"]
+__all__ = ["TO_MESHCAT", "frustum_segments", "mutloc_scene", "frame_scene"]
 
 #: {p} coordinates → meshcat's z-up world
 TO_MESHCAT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -75,3 +75,16 @@ def mutloc_scene(pts_q, pts_p, R, t, K_p, K_q, *, size=(960, 540), R_true=None, 
     scene["mutloc"].set_transform(tf.translation_matrix(-centre))
     scene.set_camera([-1.2, -1.6, 1.2])
     return scene
+
+
+def frame_scene(frame, robot_p, robot_q, method: str = "mutual_refined", height: int = 460):
+    """The scene of a rendered :class:`navlit.mutloc.sim.Frame`: ``method``'s pose (2-2 markers),
+    the true pose of q, and the oracle correspondences triangulated with the estimated pose."""
+    from . import sim
+
+    est, oracle, _ = sim.estimate_all(frame, robot_p, robot_q)
+    R, t = est[method]
+    pts = sim.triangulate(*oracle, frame.cam_p.K, frame.cam_q.K, R, t)
+    iq, ip = list(robot_q.pair), list(robot_p.pair)
+    return mutloc_scene(robot_q.markers[iq], robot_p.markers[ip], R, t, frame.cam_p.K, frame.cam_q.K,
+                        R_true=frame.R, t_true=frame.t, points=pts[pts[:, 2] > 0], height=height)
