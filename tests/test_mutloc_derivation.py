@@ -16,14 +16,20 @@ def test_regeneration_reproduces_the_checked_in_octic():
 
 @pytest.mark.parametrize("template", sorted(D.TEMPLATES))
 def test_sylvester_determinants_are_resultants(template):
+    """Exactly, at random rational values of the measured quantities (SymPy's own resultant)."""
     der = D.derive(template)
     g1, g2, g3 = D.gammas()
-    e_a, e_b, e_c = der.equations
-    assert sp.expand(der.SD - sp.resultant(e_a, e_b, g2)) == 0
     assert der.S1.shape == (4, 4) and der.S2.shape == (6, 6)
     octic = sum(k * g1**i for i, k in enumerate(der.octic))
-    assert sp.expand(octic - sp.resultant(der.SD, e_c, g3)) == 0
     assert sp.Poly(octic, g1).degree() == 8
+    r = np.random.default_rng(5)
+    for _ in range(2):
+        vals = {s: sp.Rational(int(r.integers(-50, 50)), int(r.integers(1, 20)))
+                for s in D.measured_symbols(template).values()}
+        e_a, e_b, e_c = (e.xreplace(vals) for e in der.equations)
+        SD = sp.resultant(e_a, e_b, g2)
+        assert sp.expand(der.SD.xreplace(vals) - SD) == 0
+        assert sp.expand(octic.xreplace(vals) - sp.resultant(SD, e_c, g3)) == 0
 
 
 def test_leading_coefficients():
