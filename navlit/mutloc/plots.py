@@ -6,7 +6,7 @@ import numpy as np
 
 from ..viz import COLORS
 
-__all__ = ["problem_diagram", "octic_plot", "show_frames", "noise_sweep_plot", "grid_error_plot",
+__all__ = ["problem_diagram", "octic_plot", "show_frames", "noise_sweep_plot", "grid_error_plot", "grid_heatmaps",
            "table_3_2", "reconstruction_table", "operating_points_table", "blink_plot", "stability_plot", "METHOD_LABELS"]
 
 METHOD_LABELS = {"mutual": "mutual (ours, 2-2)", "mutual_refined": "mutual + refinement",
@@ -123,6 +123,34 @@ def grid_error_plot(axes, data, methods=("mutual_refined", "aruco", "pnp", "sfm_
     axes[0].set(xlabel="ground-truth Z (m)", ylabel="median translation error (m)")
     axes[1].set(xlabel="ground-truth Z (m)", ylabel="median rotation error (deg)")
     axes[0].legend(fontsize=8)
+
+
+def grid_heatmaps(axes, data, methods=("mutual_refined", "aruco"), key="trans_m"):
+    """Fig 3.4 as maps: the median error of each method at every (X, Z) grid cell, one shared log
+    colour scale."""
+    from matplotlib.colors import LogNorm
+
+    recs = data["records"]
+    xs = sorted({r["x_ft"] for r in recs})
+    zs = sorted({r["z_ft"] for r in recs})
+    maps = []
+    for m in methods:
+        A = np.full((len(zs), len(xs)), np.nan)
+        for i, z in enumerate(zs):
+            for j, x in enumerate(xs):
+                v = [r["methods"][m][key] for r in recs if r["x_ft"] == x and r["z_ft"] == z and r["methods"].get(m)]
+                if v:
+                    A[i, j] = np.median(v)
+        maps.append(A)
+    vals = np.concatenate([a[np.isfinite(a)] for a in maps])
+    norm = LogNorm(max(vals.min(), 1e-5), vals.max())
+    for ax, m, A in zip(axes, methods, maps):
+        im = ax.imshow(A, origin="lower", norm=norm, cmap="viridis", aspect="auto",
+                       extent=(xs[0] - 0.5, xs[-1] + 0.5, zs[0] - 0.5, zs[-1] + 0.5))
+        ax.set(xlabel="X (ft)", ylabel="Z (ft)", title=METHOD_LABELS[m])
+        ax.grid(False)
+    unit = "m" if key == "trans_m" else "deg"
+    axes[-1].figure.colorbar(im, ax=list(axes), label=f"median {'translation' if key == 'trans_m' else 'rotation'} error ({unit})")
 
 
 def table_3_2(summary, thesis=None) -> str:
