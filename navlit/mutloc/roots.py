@@ -5,7 +5,7 @@ separated by those of ``f''``, and so on down to a linear polynomial. Going back
 is monotonic between consecutive roots of ``f^(k+1)``, so each such piece holds at most one
 root, found by Newton's method safeguarded with bisection (the derivative is the polynomial of
 the level below). This is exact isolation, needs no complex arithmetic, and for a degree-8
-polynomial costs ~1 µs — a companion-matrix eigenvalue solve costs ~20 µs in numba.
+polynomial costs 1–2 µs — a companion-matrix eigenvalue solve costs ~20 µs in numba.
 A critical point where ``|f|`` is at rounding level is returned as a (double) root; the solver
 uses a looser tolerance and lets Newton's method on the original equations decide.
 

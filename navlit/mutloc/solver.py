@@ -13,8 +13,10 @@ equations (3.12); by which robot carries them a triple is a
 For each triple the generated octic (:mod:`navlit.mutloc._octic`) is solved for its real roots
 in the range allowed by eq (3.25); γ₂ and γ₃ come from the two quadratics that contain γ₁ (both
 have leading coefficient ±1, so nothing is divided by a quantity that vanishes for markers side
-by side), the pair that satisfies the third equation is kept, two Newton steps on all three
-equations polish the ranges, and Arun's method gives ``R, t``. Every candidate is scored by
+by side), the pairs that (nearly) satisfy the third equation are polished by Newton's method on
+all three equations — near-double roots of the octic (two solutions with almost the same γ₁)
+make two pairs almost equally good, so all close ones are tried and duplicates merged — and
+Arun's method gives ``R, t``. Every candidate is scored by
 eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
 compete and the fourth marker picks the root. With eight or more markers
 :func:`solve_essential` uses the essential-matrix form (3.30) instead (§3.3.6).
