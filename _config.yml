@@ -59,5 +59,6 @@ sphinx:
     nb_execution_raise_on_error: true
     nb_execution_show_tb: true
     nb_merge_streams: true
+    nb_render_markdown_format: myst  # Markdown outputs (tables) rendered as MyST
     html_show_sourcelink: false
     suppress_warnings: []

@@ -2,6 +2,25 @@
 format: jb-book
 root: book/intro
 parts:
+  - caption: "Chapter 2: Occupancy grid mapping"
+    chapters:
+      - file: book/mapping/index
+        sections:
+          - file: book/mapping/inference
+  - caption: "Chapter 3: Mutual localization"
+    chapters:
+      - file: book/localization/index
+      - file: book/localization/experiments
+  - caption: "Chapter 4: Occlusion-aware localization"
+    chapters:
+      - file: book/occlusion/index
+        sections:
+          - file: book/occlusion/association
+          - file: book/occlusion/localization
+  - caption: "Chapter 6: Goal-conditioned RL without goal rewards"
+    chapters:
+      - file: book/goal_conditioned/index
+      - file: book/goal_conditioned/fetch
   - caption: Back matter
     chapters:
       - file: book/bibliography
