@@ -200,19 +200,17 @@ def markdown_table(header, rows) -> str:
     return "\n".join(lines)
 
 
-def accuracy_table(summary: dict, datasets, keys, labels) -> str:
-    """Markdown table of accuracy / F1 / AUC per algorithm and simulated dataset."""
-    header = ["algorithm"] + [f"{d}: {m}" for d in datasets for m in ("acc.", "F1", "AUC")]
+def accuracy_table(summary: dict, dataset: str, keys, labels) -> str:
+    """Markdown table of accuracy, precision, recall, F1 (occupied class) and AUC per algorithm on
+    one simulated dataset."""
+    metrics = ("accuracy", "precision", "recall", "f1", "auc")
     rows = []
     for k in keys:
-        row = [labels.get(k, k)]
-        for d in datasets:
-            sc = summary["datasets"][d]["scores"].get(k) or {}
-            for m in ("accuracy", "f1", "auc"):
-                v = sc.get(m)
-                row.append("–" if v is None else f"{v:.3f}")
-        rows.append(row)
-    return markdown_table(header, rows)
+        sc = summary["datasets"][dataset]["scores"].get(k)
+        if sc is None:
+            continue
+        rows.append([labels.get(k, k)] + ["–" if sc.get(m) is None else f"{sc[m]:.3f}" for m in metrics])
+    return markdown_table(["algorithm", "accuracy", "precision", "recall", "F1", "AUC"], rows)
 
 
 def tiny_example():
