@@ -103,7 +103,17 @@ def run(quick: bool = False) -> list[dict]:
     ang = (log.poses[:, 2:3] + log.angles[None]).ravel()
     t_cast = timeit(lambda: raycast.cast_rays(grid018, starts, ang, 8.0), min_time=0.5)
     rows.append({"metric": "raycast_rays_per_s", "value": starts.shape[0] / t_cast, "unit": "rays/s",
-                 "note": f"{starts.shape[0]} rays, 0.18 m cells, 8 m, first hit, 2 threads", "load_avg": load0})
+                 "note": f"{starts.shape[0]} rays, 0.18 m cells, 8 m, first hit, 2 threads, wall clock "
+                         f"(shared machine)", "load_avg": load0})
+    u0, v0, a0, _, res = raycast.ray_geometry(grid018, starts, ang)
+    out = np.empty(u0.shape[0])
+    occ = np.ascontiguousarray(grid018.occupied)
+    raycast._cast_kernel_serial(occ, u0, v0, a0, 8.0 / res, out)
+    c = time.process_time()
+    for _ in range(3):
+        raycast._cast_kernel_serial(occ, u0, v0, a0, 8.0 / res, out)
+    rows.append({"metric": "raycast_rays_per_cpu_s", "value": 3 * u0.shape[0] / (time.process_time() - c),
+                 "unit": "rays/CPU-s", "note": f"same rays, 1 thread (mean range {out.mean() * res:.2f} m)"})
     lengths = np.minimum(log.ranges.ravel(), 8.0)
     t_trace = timeit(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5)
     rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace, "unit": "rays/s",
@@ -135,6 +145,8 @@ def run(quick: bool = False) -> list[dict]:
     sub = g.subgraph(np.arange(0, g.n_factors, PGMAX_SUBSAMPLE * (5 if quick else 1)))
     n_it = 10 if quick else 30
     ours_wall, ours_cpu, st = sweeps(sub, factor_tables(sub, model), n_it, False)
+    ours_wall2, _, _ = sweeps(sub, factor_tables(sub, model), n_it, True)
+    peer_wall = None
     try:
         peer_cpu, peer_wall, marg = _pgmax_rate(sub, model, n_it)
         ours_marg = 1 / (1 + np.exp(-np.clip(st.L, -700, 700)))
@@ -150,7 +162,10 @@ def run(quick: bool = False) -> list[dict]:
     rows.append({"metric": "navlit_edge_updates_per_s_on_pgmax_graph", "value": ours_cpu, "unit": "edges/CPU-s",
                  "note": f"navlit on the same subgraph, same sweeps, 1 thread; wall clock {ours_wall:.3g} edges/s"})
     rows.append({"metric": "bp_speedup_over_pgmax", "value": None if peer_cpu is None else ours_cpu / peer_cpu,
-                 "unit": "x", "note": "per CPU second; target >= 10"})
+                 "unit": "x", "note": "per CPU second (navlit 1 thread, PGMax all its threads); target >= 10"})
+    rows.append({"metric": "bp_speedup_over_pgmax_wall", "value": None if peer_wall is None else ours_wall2 / peer_wall,
+                 "unit": "x", "note": f"wall clock, both on 2 threads (navlit {ours_wall2:.3g} edges/s); "
+                                      "shared machine, see load_avg", "load_avg": os.getloadavg()[0]})
 
     # --- CPU seconds to reach the energy MH + heat map has after mh_budget CPU-s
     mh = run_algorithm("mh_heat", g, cpu_budget_s=mh_budget)

@@ -47,22 +47,22 @@ def _accumulate(cells, nu, L):
 
 # One function per message type, with one signature, passed to the sweeps as a first-class
 # function: numba compiles a specialised sweep for each (no run-time branch in the inner loop).
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _msg_sum(lam, thf, thn, s, n, f, out, b1, b2, b3, b4):
     _sp_factor(lam, thf[s:s + n], thn[f], n, out, b1, b2, b3, b4)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _msg_sum_pcsm(lam, thf, thn, s, n, f, out, b1, b2, b3, b4):
     _sp_factor_pcsm(lam, thf[s], thf[s + n - 1], thn[f], n, out, b1, b2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _msg_max(lam, thf, thn, s, n, f, out, b1, b2, b3, b4):
     _mp_factor(lam, thf[s:s + n], thn[f], n, out, b1, b2, b3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _update_factor(f, msg, ptr, cells, thf, thn, L, nu, nu_out, damping, only, lam, out, b1, b2, b3, b4):
     """Recompute factor ``f``'s outgoing messages from the current beliefs ``L``; write them to
     ``nu_out`` (all of them, or only position ``only`` >= 0). Returns the largest change."""
@@ -111,15 +111,17 @@ def _sweep_serial(order, msg, ptr, cells, thf, thn, L, nu, damping, maxlen, dirt
 
 
 @numba.njit(cache=True)
-def _sweep_flooding(msg, ptr, cells, thf, thn, L, nu, nu_new, damping, maxlen):
+def _sweep_flooding(msg, ptr, cells, thf, thn, L, nu, nu_new, L_new, damping, maxlen):
+    """All factors from the beliefs ``L`` of the previous sweep; the new messages go to ``nu_new``
+    and their sums, the new beliefs, to ``L_new`` in the same pass (the caller swaps the arrays)."""
     lam, out, b1, b2, b3, b4, _ = _buffers7(maxlen)
-    _accumulate(cells, nu, L)
+    L_new[:] = 0.0
     biggest = 0.0
     for f in range(ptr.shape[0] - 1):
         biggest = max(biggest, _update_factor(f, msg, ptr, cells, thf, thn, L, nu, nu_new, damping, -1,
                                               lam, out, b1, b2, b3, b4))
-    nu[:] = nu_new
-    _accumulate(cells, nu, L)
+        for e in range(ptr[f], ptr[f + 1]):
+            L_new[cells[e]] += nu_new[e]
     return biggest
 
 
@@ -170,6 +172,7 @@ class BPState:
         self.nu = np.zeros(graph.n_edges)
         self.L = np.zeros(graph.n_cells)
         self.nu_new = None
+        self.L_new = None
         self.dirty = np.ones(graph.n_cells, np.bool_)
         self.sweeps = 0
 
@@ -198,7 +201,12 @@ def bp_sweep(graph, tables, state: BPState, kind: str, schedule: str, rng, dampi
                                            4 * numba.get_num_threads())
             state.nu, state.nu_new = state.nu_new, state.nu
             return big, graph.n_factors
-        return _sweep_flooding(k, ptr, cells, thf, thn, state.L, state.nu, state.nu_new, damping, maxlen), graph.n_factors
+        if state.L_new is None:
+            state.L_new = np.zeros(graph.n_cells)
+        big = _sweep_flooding(k, ptr, cells, thf, thn, state.L, state.nu, state.nu_new, state.L_new, damping, maxlen)
+        state.nu, state.nu_new = state.nu_new, state.nu
+        state.L, state.L_new = state.L_new, state.L
+        return big, graph.n_factors
     if schedule == "random_edge":
         _seed(int(rng.integers(2 ** 31)))
         return (_sweep_random_edge(graph.n_edges, k, ptr, cells, graph.edge_factor, thf, thn, state.L, state.nu,
@@ -252,7 +260,6 @@ def belief_propagation(graph, model, *, kind: str = "sum", schedule: str = "rand
         with clock:
             big, updated = bp_sweep(graph, tables, state, kind, schedule, rng, damping, tol, parallel)
         total_updates += updated
-        _accumulate(graph.cell_index, state.nu, state.L)
         trace["cpu_s"].append(clock.total)
         trace["energy"].append(energy(graph, tables, current_map()))
         trace["max_change"].append(big)

@@ -203,7 +203,7 @@ def _log1p_scaled(log_b, log_r):
     return 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _sp_factor_pcsm(lam, th_other, th_last, th_none, n, out, la, lb):
     """Sum-product messages of a piecewise-constant factor (eq 2.28) in closed form, O(n).
 
@@ -214,25 +214,21 @@ def _sp_factor_pcsm(lam, th_other, th_last, th_none, n, out, la, lb):
     for k < n, and ``mu_n(l) = 1 + A_n (psi_l - 1)`` (``psi_1 = psi_last``, ``psi_0 = psi_none``).
     Two transcendental functions per edge.
     """
-    for k in range(n):
-        sp = _softplus(lam[k])
-        la[k] = -sp
-        lb[k] = lam[k] - sp
+    # backward pass: log(1 - q_k), and in out[k] the suffix sum over k < j < n-1
+    suf = 0.0
+    la[n - 1] = -_softplus(lam[n - 1])
+    for k in range(n - 2, -1, -1):
+        la[k] = -_softplus(lam[k])  # log(1 - q_k)
+        out[k] = suf
+        suf += la[k]
+    total = suf  # log A_n = sum over j < n-1
     wl = th_other - th_last  # log(psi_last / psi_other)
     wn = th_other - th_none
-    total = 0.0
-    for k in range(n - 1):
-        total += la[k]
-    # last cell: A_n = prod_{j<n} (1 - q_j)
     out[n - 1] = _log1p_scaled(total, wl) - _log1p_scaled(total, wn)
     if n == 1:
         return
-    log_c = _logaddexp(lb[n - 1] + wl, la[n - 1] + wn)
-    # suffix sums of log(1 - q) over j < n-1, then a forward pass with the prefix sum
-    suf = 0.0
-    for k in range(n - 2, -1, -1):
-        out[k] = suf  # sum over k < j < n-1
-        suf += la[k]
+    log_c = _logaddexp(lam[n - 1] + la[n - 1] + wl, la[n - 1] + wn)  # log q_n = lam + log(1 - q_n)
+    # forward pass with the prefix sum: log A_k = prefix + suffix
     pre = 0.0
     if log_c > 0.0:  # the usual case (psi_last, psi_none >= psi_other): log(C - 1) once per factor
         lc1 = log_c + np.log(-np.expm1(-log_c))

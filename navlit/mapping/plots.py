@@ -7,7 +7,7 @@ import numpy as np
 from .. import viz
 
 __all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
-           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record", "energy_range"]
+           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap"]
 
 #: colour / line style per algorithm key (Okabe–Ito)
 STYLE = {
@@ -129,6 +129,33 @@ def plot_energy(ax, records: dict, keys=None, *, dual: bool = True, title: str |
         ax.legend(fontsize=7, ncol=1)
 
 
+def plot_energy_gap(ax, records: dict, keys=None, *, title: str | None = None, min_t: float = 1e-3,
+                    floor: float = 1e-5, legend: bool = False):
+    """Fig 2.3 zoomed in: the relative excess energy ``(E - E_best) / E_best`` (log scale) against
+    CPU seconds, where ``E_best`` is the lowest energy any algorithm reached on this dataset."""
+    keys = [k for k in (keys or records) if k in records]
+    best = min(float(np.min(_xy(records[k])[1])) for k in keys)
+    for k in keys:
+        rec = records[k]
+        t, e = _xy(rec)
+        gap = np.maximum((e - best) / best, floor)
+        style = dict(STYLE.get(k, {}))
+        style.setdefault("lw", 1.4)
+        if k == "inverse":
+            ax.plot(max(t[-1], min_t), gap[-1], label=rec["label"], **style)
+        else:
+            ax.plot(np.maximum(t, min_t), gap, label=rec["label"], drawstyle="steps-post", **style)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_ylim(floor * 0.8, 1.0)
+    ax.set_xlabel("CPU time (s)")
+    ax.set_ylabel("$(E - E_{best}) / E_{best}$")
+    if title:
+        ax.set_title(title)
+    if legend:
+        ax.legend(fontsize=7)
+
+
 def energy_range(records: dict, keys=None, top: float = 1.3):
     """y-limits (in the same units as :func:`plot_energy` with scale 1e6) from the best dual bound
     (or best energy) to ``top`` times the best energy."""
@@ -183,15 +210,34 @@ def plot_map(ax, image, observed, extent, title=None):
 
 
 def plot_map_row(axes, maps: dict, keys, labels, *, show_marginals=("mh", "mh_heat")):
-    """One row of Fig 2.4: ground truth (or observed cells) with the trajectory, then each map.
-    MH columns show the sample average (the thesis' "expected state"); the others their maps."""
+    """One dataset of Fig 2.4: ground truth (or, for real data, the observed cells in light gray)
+    with the trajectory, then each map. MH panels show the sample average (the thesis' "expected
+    state"); the others their maps."""
+    axes = list(getattr(axes, "flat", axes))
     ext = maps["extent"]
-    first = maps["truth"] if maps["truth"] is not None else maps["observed"]
-    viz.show_grid(axes[0], first, extent=ext, title="ground truth" if maps["truth"] is not None else "observed cells")
+    if maps["truth"] is not None:
+        viz.show_grid(axes[0], maps["truth"], extent=ext, title="ground truth")
+    else:
+        viz.show_grid(axes[0], maps["observed"], extent=ext, vmax=4, title="observed cells")
     axes[0].plot(maps["poses"][:, 0], maps["poses"][:, 1], color=viz.COLORS["orange"], lw=0.6)
     for ax, k in zip(axes[1:], keys):
         img = maps["p"][k] if (k in show_marginals and k in maps["p"]) else maps["x"][k]
         plot_map(ax, img, maps["observed"], ext, labels.get(k, k))
+    x0, y0, x1, y1 = observed_box(maps)
+    for ax in axes:
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+
+
+def observed_box(maps: dict, margin: int = 3):
+    """World (x0, y0, x1, y1) of the observed cells' bounding box, plus ``margin`` cells."""
+    ii, jj = np.nonzero(maps["observed"])
+    h, w = maps["shape"]
+    ext = maps["extent"]
+    r = (ext[1] - ext[0]) / w
+    i0, i1 = max(ii.min() - margin, 0), min(ii.max() + 1 + margin, h)
+    j0, j1 = max(jj.min() - margin, 0), min(jj.max() + 1 + margin, w)
+    return ext[0] + j0 * r, ext[2] + i0 * r, ext[0] + j1 * r, ext[2] + i1 * r
 
 
 def markdown_table(header, rows) -> str:
