@@ -57,20 +57,88 @@ def test_zero_three_matches_opencv_p3p(rng):
                 assert closest(ours, R, t) < 1e-6
 
 
-@pytest.mark.parametrize("n_q,n_p", [(4, 4), (8, 0), (0, 8), (5, 6)])
-def test_essential_matrix_path_recovers_pose(n_q, n_p, rng):
-    for _ in range(10):
+@pytest.mark.parametrize("n_q,n_p", [(2, 3), (3, 2), (1, 4), (4, 1), (5, 0), (0, 5), (3, 3), (4, 3), (2, 5),
+                                     (4, 4), (8, 0), (0, 8), (5, 6)])
+def test_essential_matrix_path_recovers_pose(n_q, n_p):
+    """Eq (3.30) on noise-free rigs: five-point (5-7 markers) or eight-point (8+). Tolerance 1e-8
+    as for the triples: OpenCV's five-point solutions alone are accurate to ~1e-14 (median) with a
+    tail to ~1e-7 (worst of 1600 rigs); after the Newton polish of the five epipolar equations the
+    worst of 1600 rigs is ~2e-12 (``bench.essential_accuracy``), three orders inside 1e-8."""
+    rng = np.random.default_rng(1000 + 10 * n_q + n_p)
+    for _ in range(8 if n_q + n_p < 8 else 6):
         rig = M.random_rig(rng, n_q, n_p)
-        best = M.solve_essential(*rig.args)[0]
+        cands = M.solve_essential(*rig.args)
+        best = cands[0]
         assert np.abs(best.R - rig.R).max() < 1e-8 and np.abs(best.t - rig.t).max() < 1e-8
-        auto = M.solve(*rig.args)[0]    # ≥ 8 markers: auto uses the essential matrix
-        assert np.abs(auto.R - rig.R).max() < 1e-8
+        assert [c.error for c in cands] == sorted(c.error for c in cands)
+        for c in cands:
+            assert np.linalg.det(c.R) == pytest.approx(1.0) and np.allclose(c.R @ c.R.T, np.eye(3), atol=1e-12)
+        for method in ("essential", "auto"):   # solve(): eq (3.30) alone, or pooled with the triples
+            got = M.solve(*rig.args, method=method)[0]
+            assert np.abs(got.R - rig.R).max() < 1e-8 and np.abs(got.t - rig.t).max() < 1e-8
 
 
-def test_essential_needs_eight_markers(rng):
-    rig = M.random_rig(rng, 3, 3)
+def test_essential_algorithms_and_needs_five_markers(rng):
+    rig = M.random_rig(rng, 4, 4)
+    for algorithm in ("five_point", "eight_point"):
+        best = M.solve_essential(*rig.args, algorithm=algorithm)[0]
+        assert np.abs(best.R - rig.R).max() < 1e-8
+    with pytest.raises(ValueError, match="algorithm"):
+        M.solve_essential(*rig.args, algorithm="seven_point")
+    small = M.random_rig(rng, 2, 2)
+    with pytest.raises(ValueError, match="at least 5"):
+        M.solve_essential(*small.args)
+    assert M.solve_essential(*small.args, strict=False) == []
+    with pytest.raises(ValueError, match="at least 5"):
+        M.solve(*small.args, method="essential")
     with pytest.raises(ValueError, match="at least 8"):
-        M.solve_essential(*rig.args)
+        M.solve_essential(*M.random_rig(rng, 3, 3).args, algorithm="eight_point")
+
+
+def test_essential_marker_at_camera_centre_and_coplanar_fallback(rng):
+    """A marker at its own camera's centre gives no epipolar equation (only the scale and eq 3.7
+    use it); markers coplanar with their camera's centre make the five-point problem degenerate
+    in that frame, and solve() falls back to the triples."""
+    rig = M.random_rig(rng, 3, 3)
+    pts_q = rig.pts_q.copy()
+    pts_q[0] = 0.0
+    uv_p = M.project(rig.K_p, (pts_q - rig.t) @ rig.R)
+    args = (pts_q, rig.pts_p, uv_p, rig.uv_q, rig.K_p, rig.K_q)
+    best = M.solve_essential(*args)[0]
+    assert np.abs(best.R - rig.R).max() < 1e-8 and np.abs(best.t - rig.t).max() < 1e-8
+    flat = M.random_rig(rng, 5, 0)
+    pts = flat.pts_q * [1.0, 1.0, 0.0]            # five markers in the plane z = 0 through q's centre
+    uv = M.project(flat.K_p, (pts - flat.t) @ flat.R)
+    args = (pts, flat.pts_p, uv, flat.uv_q, flat.K_p, flat.K_q)
+    assert M.solve_essential(*args) == []
+    got = M.solve(*args, method="essential")[0]   # fell back to the three-marker subsets
+    assert np.abs(got.R - flat.R).max() < 1e-8
+
+
+def test_essential_with_noise_pooled_no_worse_than_triples():
+    """σ = 1 px on 5-6 markers: eq (3.30) alone is exact without noise but less accurate with it
+    (it uses the known marker positions only for the scale); pooled with the triples (the
+    default), eq (3.7) picks a pose no worse on average than the triples alone (measured over
+    1200 rigs: 2 % lower mean rotation error, the same translation error; the margin here
+    covers the sampling error of 300 rigs)."""
+    rng = np.random.default_rng(11)
+    errs = {m: [] for m in ("triples", "auto", "essential")}
+    for n_q, n_p in [(2, 3), (3, 2), (3, 3)]:
+        for _ in range(100):
+            rig = M.random_rig(rng, n_q, n_p)
+            uv_p = rig.uv_p + rng.normal(scale=1.0, size=rig.uv_p.shape)
+            uv_q = rig.uv_q + rng.normal(scale=1.0, size=rig.uv_q.shape)
+            args = (rig.pts_q, rig.pts_p, uv_p, uv_q, rig.K_p, rig.K_q)
+            ess = M.solve_essential(*args)
+            tri = M.solve(*args, method="triples")
+            auto = M.solve(*args)
+            assert auto[0].error <= min(tri[0].error, ess[0].error if ess else np.inf) * (1 + 1e-12)
+            for m, c in (("triples", tri[0]), ("auto", auto[0]), ("essential", ess[0] if ess else None)):
+                if c is not None:
+                    errs[m].append((M.rotation_error_deg(rig.R, c.R), M.translation_error(rig.t, c.t)))
+    mean = {m: np.mean(v, axis=0) for m, v in errs.items()}
+    assert np.all(mean["auto"] <= 1.02 * mean["triples"])
+    assert len(errs["essential"]) >= 290 and np.all(np.isfinite(mean["essential"]))
 
 
 def test_batch_equals_single_calls():

@@ -93,8 +93,60 @@ def split_accuracy(n_rigs: int, seed: int = 0,
         for _ in range(n_rigs):
             g = M.random_rig(rng, n_q, n_p)
             worst = max(worst, min(max(np.abs(c.R - g.R).max(), np.abs(c.t - g.t).max()) for c in M.solve(*g.args)))
-        method = "essential (3.30)" if n_q + n_p >= 8 else "triples"
+        method = "triples + essential (3.30)" if n_q + n_p >= 5 else "triples"
         lines.append(f"| {M.split_name(n_q, n_p)} | {method} | {worst:.1e} |")
+    return "\n".join(lines)
+
+
+def _pose_err(c, R, t):
+    return max(np.abs(c.R - R).max(), np.abs(c.t - t).max())
+
+
+def essential_accuracy(n_rigs: int, seed: int = 0, splits=((2, 3), (3, 2), (1, 4), (5, 0), (3, 3), (4, 3))) -> str:
+    """Markdown table: the essential-matrix path (3.30) on ``n_rigs`` noise-free rigs per split —
+    median and worst error of the closest candidate without and with the Newton polish of the
+    five-point solutions, and the median time of one :func:`navlit.mutloc.solve_essential` call."""
+    rng = np.random.default_rng(seed)
+    lines = ["| split | five-point alone: median / worst | polished: median / worst | ms per call |",
+             "|---|---|---|---|"]
+    for n_q, n_p in splits:
+        raw, pol, ms = [], [], []
+        for _ in range(n_rigs):
+            g = M.random_rig(rng, n_q, n_p)
+            c0 = M.solve_essential(*g.args, polish=False)
+            t0 = time.perf_counter()
+            c1 = M.solve_essential(*g.args)
+            ms.append(1e3 * (time.perf_counter() - t0))
+            raw.append(min((_pose_err(c, g.R, g.t) for c in c0), default=np.inf))
+            pol.append(min((_pose_err(c, g.R, g.t) for c in c1), default=np.inf))
+        lines.append(f"| {M.split_name(n_q, n_p)} | {np.median(raw):.1e} / {np.max(raw):.1e} | "
+                     f"{np.median(pol):.1e} / {np.max(pol):.1e} | {np.median(ms):.2f} |")
+    return "\n".join(lines)
+
+
+def essential_vs_triples(n_rigs: int, sigma: float = 1.0, seed: int = 0, splits=((2, 3), (3, 2), (1, 4), (3, 3), (4, 4))):
+    """Markdown table: rotation (°) and translation (cm) error, mean and median over ``n_rigs``
+    rigs per split with Gaussian pixel noise ``sigma``, of :func:`navlit.mutloc.solve` with
+    ``method="triples"``, ``"essential"`` (eq 3.30 alone) and ``"auto"`` (both pooled)."""
+    rng = np.random.default_rng(seed)
+    methods = ("triples", "essential", "auto")
+    lines = ["| split | " + " | ".join(f"{m}: rot mean / median" for m in methods) + " | "
+             + " | ".join(f"{m}: trans mean / median" for m in methods) + " |", "|---" * 7 + "|"]
+    for n_q, n_p in splits:
+        e = {m: [] for m in methods}
+        for _ in range(n_rigs):
+            g = M.random_rig(rng, n_q, n_p)
+            uv_p = g.uv_p + rng.normal(scale=sigma, size=g.uv_p.shape)
+            uv_q = g.uv_q + rng.normal(scale=sigma, size=g.uv_q.shape)
+            for m in methods:
+                try:
+                    c = M.solve(g.pts_q, g.pts_p, uv_p, uv_q, g.K_p, g.K_q, method=m)[0]
+                    e[m].append((M.rotation_error_deg(g.R, c.R), 100 * M.translation_error(g.t, c.t)))
+                except M.NoValidRootError:
+                    e[m].append((np.nan, np.nan))
+        a = {m: np.array(v) for m, v in e.items()}
+        cells = [f"{np.nanmean(a[m][:, k]):.2f} / {np.nanmedian(a[m][:, k]):.2f}" for k in (0, 1) for m in methods]
+        lines.append(f"| {M.split_name(n_q, n_p)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -239,5 +291,27 @@ def run(quick: bool = False) -> list[dict]:
                      "instances": s["n"], "p99": s["p99"]})
         rows.append({"metric": "poselib_p3p_failures", "value": s["failures"], "unit": "instances",
                      "instances": s["n"]})
+    # --- the essential-matrix path (3.30) on the thesis' five-marker example (2-3, eq 3.27)
+    n_ess = 200 if quick else 5_000
+    r23 = random_rigs(rng, n_ess, 2, 3)
+    angs, fails = [], 0
+    for i in range(n_ess):
+        cands = M.solve_essential(*_args(r23, i))
+        if not cands:
+            angs.append(np.pi)
+            fails += 1
+            continue
+        a, d = _closest(np.array([c.R for c in cands])[None], np.array([c.t for c in cands])[None],
+                        r23["R"][i:i + 1], r23["t"][i:i + 1])
+        angs.append(a[0])
+        fails += int(d[0] >= 1e-6)
+    le = np.log10(np.maximum(np.array(angs), 1e-17))
+    rows.append({"metric": "median_log10_rot_err_essential", "value": float(np.median(le)), "unit": "log10 rad",
+                 "split": "2-3", "instances": n_ess, "p99": float(np.percentile(le, 99)), "mode": "five-point, eq (3.30)"})
+    rows.append({"metric": "failures_essential", "value": fails, "unit": "instances", "split": "2-3",
+                 "instances": n_ess})
+    t_ess = cpu_timeit(lambda: M.solve_essential(*_args(r23, 0)), min_time=min_time)
+    rows.append({"metric": "essential_us_per_solve", "value": 1e6 * t_ess, "unit": "us", "split": "2-3",
+                 "mode": "solve_essential(), one call (cv2 five-point)"})
     rows.append({"metric": "stability_wall_s", "value": time.perf_counter() - t0, "unit": "s"})
     return rows

@@ -9,8 +9,9 @@ from .geometry import (Rig, bearings, intrinsics, invert, look_at, project, rand
                        rotation_error_deg, translation_error)
 from .orientation import arun, arun_reference
 from .roots import real_roots, real_roots_reference
+from .essential import solve_essential
 from .solver import (BatchSolution, Candidate, NoValidRootError, Octic, octic, refine, reprojection_error, solve, solve_batch,
-                     solve_essential, split_name, triples)
+                     split_name, triples)
 
 __all__ = ["solve", "solve_batch", "octic", "Octic", "solve_essential", "refine", "reprojection_error", "Candidate", "BatchSolution",
            "NoValidRootError", "triples", "split_name", "arun", "arun_reference", "real_roots",

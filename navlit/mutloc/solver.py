@@ -18,8 +18,8 @@ all three equations — near-double roots of the octic (two solutions with almos
 make two pairs almost equally good, so all close ones are tried and duplicates merged — and
 Arun's method gives ``R, t``. Every candidate is scored by
 eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
-compete and the fourth marker picks the root. With eight or more markers
-:func:`solve_essential` uses the essential-matrix form (3.30) instead (§3.3.6).
+compete and the fourth marker picks the root. With five or more markers the candidates of the
+essential-matrix form (3.30) (§3.3.6, :mod:`navlit.mutloc.essential`) join them.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from .geometry import bearings, check_intrinsics
 from .orientation import _arun3
 from .roots import _real_roots_ws, _root_bound
 
-__all__ = ["Candidate", "BatchSolution", "NoValidRootError", "Octic", "octic", "solve", "solve_batch", "solve_essential",
+__all__ = ["Candidate", "BatchSolution", "NoValidRootError", "Octic", "octic", "solve", "solve_batch",
            "refine", "reprojection_error", "triples", "split_name"]
 
 T21, T30 = 0, 1
@@ -606,27 +606,50 @@ def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refin
     uv_q : (n_p, 2) pixels of p's markers in camera q
     K_p, K_q : 3×3 intrinsics
     root_filter : apply eq (3.25) (observed markers farther than the observer's own markers)
+        to the octics' roots
     refine : polish the three best candidates by nonlinear least squares on eq (3.7)
-    method : ``"triples"`` (octic per three-marker subset), ``"essential"`` (eq 3.30, needs ≥ 8
-        markers) or ``"auto"`` (triples below 8 markers, essential from 8)
+    method : where the candidates come from —
+
+        * ``"triples"``: the octic (3.17) of every three-marker subset (§3.3.1–3.3.5);
+        * ``"essential"``: the essential-matrix form (3.30), §3.3.6 — Nistér's five-point
+          solution on every five-marker subset for 5–7 markers, the linear eight-point
+          algorithm from 8 (:func:`navlit.mutloc.essential.solve_essential`); falls back to
+          the triples when it gives no candidate with every marker in front of its camera;
+        * ``"auto"`` (default): the triples below five markers; from five on, the candidates of
+          both compete under eq (3.7). The essential form alone is exact on noise-free input
+          but, with pixel noise, two to ten times less accurate than the triples on the
+          random rigs of ``navlit.bench.mutloc.essential_vs_triples`` (it uses the known marker
+          positions only for the scale); pooled, eq (3.7) picks a candidate at least as good
+          as the triples' on average.
 
     Returns candidates ``q = R p + t`` (eq 3.3) sorted by eq (3.7) error. Leave undetected
     (occluded) markers out: 2-2 with one marker missing is solved as 2-1 or 1-2.
 
     Raises ``ValueError`` on degenerate input (shapes, non-finite values, singular K,
-    coincident or collinear markers, coincident pixels, fewer than three markers) and
-    :class:`NoValidRootError` when no root survives.
+    coincident or collinear markers, coincident pixels, fewer than three markers, or fewer than
+    five for ``method="essential"``) and :class:`NoValidRootError` when no root survives.
     """
+    from .essential import merge_candidates, solve_essential
+
     if method not in ("auto", "triples", "essential"):
         raise ValueError(f"method must be 'auto', 'triples' or 'essential', got {method!r}")
     pts_q, pts_p, uv_p, uv_q, K_p, K_q = _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
     n_q, n_p = pts_q.shape[0], pts_p.shape[0]
-    if method == "essential" or (method == "auto" and n_q + n_p >= 8):
-        R, t, err, count = _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, 1, root_filter, 1)  # checks only
-        cands = solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q)
-    else:
+    if method == "essential" and n_q + n_p < 5:
+        raise ValueError(f"method='essential' needs at least 5 markers (eq 3.30), got {n_q} + {n_p}")
+
+    def from_triples():
         R, t, err, count = _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, 1, root_filter, None)
-        cands = [Candidate(R[0, i], t[0, i], float(err[0, i])) for i in range(count[0])]
+        return [Candidate(R[0, i], t[0, i], float(err[0, i])) for i in range(count[0])]
+
+    if method == "triples" or n_q + n_p < 5:
+        cands = from_triples()
+    else:
+        _run_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, 1, root_filter, 1)   # the kernel's degeneracy checks
+        cands = solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q, strict=method == "essential")
+        if method == "auto" or not cands:
+            scale = max(float(np.abs(np.concatenate([pts_q, pts_p])).max()), 1e-300)
+            cands = merge_candidates(cands + from_triples(), scale)
     if not cands:
         raise NoValidRootError(f"no real root passes the root filter (eq 3.25) with every marker in front of "
                                f"its camera (split {split_name(n_q, n_p)})")
@@ -719,50 +742,3 @@ def _refine(candidate, pts_q, pts_p, uv_p, uv_q, K_p, K_q):
     if not err <= candidate.error:
         return candidate
     return Candidate(R, t, err)
-
-
-def solve_essential(pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> list[Candidate]:
-    """Pose from ≥ 8 markers through the essential-matrix form (3.30), §3.3.6.
-
-    With E = [t]× R, every marker gives one linear equation in E: qᵢᵀ E p̂ᵢ = 0 for q's markers
-    and q̂ᵢᵀ E pᵢ = 0 for p's. The least-squares null vector of the stacked equations (the linear
-    eight-point algorithm) is projected onto the essential manifold and decomposed into two
-    rotations and a direction t̂; the scale s of t = s t̂ then follows in closed form from the
-    known marker positions (the distance relations the two-view problem lacks): each marker
-    must lie on its observation ray, a linear least-squares problem in s.
-    """
-    pts_q, pts_p = np.asarray(pts_q, float).reshape(-1, 3), np.asarray(pts_p, float).reshape(-1, 3)
-    K_p, K_q = check_intrinsics(K_p, "K_p"), check_intrinsics(K_q, "K_q")
-    n = len(pts_q) + len(pts_p)
-    if n < 8:
-        raise ValueError(f"the essential-matrix path needs at least 8 markers, got {n}")
-    b_p = bearings(uv_p, K_p) if len(pts_q) else np.zeros((0, 3))
-    b_q = bearings(uv_q, K_q) if len(pts_p) else np.zeros((0, 3))
-    # rows a ⊗ b with aᵀ E b = 0: (q_i, p̂_i) and (q̂_i, p_i)
-    left = np.concatenate([pts_q, b_q])
-    right = np.concatenate([b_p, pts_p])
-    A = np.einsum("ni,nj->nij", left, right).reshape(n, 9)
-    A /= np.linalg.norm(A, axis=1, keepdims=True)
-    E = np.linalg.svd(A)[2][-1].reshape(3, 3)
-    U, _, Vt = np.linalg.svd(E)
-    if np.linalg.det(U) < 0:
-        U = -U
-    if np.linalg.det(Vt) < 0:
-        Vt = -Vt
-    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    t_dir = U[:, 2]
-    cands = []
-    for R in (U @ W @ Vt, U @ W.T @ Vt):
-        # q markers: q_i = s t̂ + γ R p̂_i  →  P_i (q_i − s t̂) = 0, P_i = I − r rᵀ, r = R p̂_i
-        # p markers: λ q̂_i = s t̂ + R p_i  →  P_i (s t̂ + R p_i) = 0, P_i = I − q̂ q̂ᵀ
-        r = b_p @ R.T
-        Pq = np.eye(3) - np.einsum("ni,nj->nij", r, r)
-        Pp = np.eye(3) - np.einsum("ni,nj->nij", b_q, b_q)
-        a = np.concatenate([Pq @ t_dir, Pp @ t_dir])
-        b = np.concatenate([np.einsum("nij,nj->ni", Pq, pts_q), -np.einsum("nij,nj->ni", Pp, pts_p @ R.T)])
-        s = float(np.sum(a * b) / np.sum(a * a))
-        t = s * t_dir
-        err = reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q)
-        if np.isfinite(err):
-            cands.append(Candidate(R, t, err))
-    return sorted(cands, key=lambda c: c.error)
