@@ -113,6 +113,8 @@ def test_optimisers_lower_the_energy_and_are_deterministic(window):
     assert np.all(np.diff(tr_m[:, 1]) <= 0) and tr_m[-1, 1] <= tr_m[0, 1]
     th_l, tr_l = Lz.lbfgs(win, layout, theta0, cfg, max_iter=15)
     assert tr_l[-1, 1] < tr_l[0, 1]
+    _, tr_log = Lz.lbfgs(win, layout, theta0, cfg, max_iter=15, log_energy=True)
+    assert tr_log[-1, 1] < tr_log[0, 1] and tr_log[0, 1] == pytest.approx(tr_l[0, 1])  # same energy, same start
     assert float(Lz.energy(torch.as_tensor(th_l), win, layout, cfg)) == pytest.approx(tr_l[-1, 1])
     pos, _, dims = Lz.state_to_numpy(th_l, layout)
     err = Lz.localization_errors(win, pos, dims)

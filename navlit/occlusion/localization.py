@@ -438,8 +438,12 @@ def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
         kd = np.log(49.0) / rr
         d = T_["prev"][pj][:, None, :] - mu[f - 1]  # (P, N, 2)
         Lu = torch.sigmoid(k * (1.0 - torch.einsum("pni,pnij,pnj->pn", d, Ginv[f - 1], d))) * ok[f - 1]
-        Lg = torch.sigmoid(kd[f - 1][:, None, :] * (lam[..., None] - nu[f - 1][:, None, :]))
-        T = torch.prod(1.0 - Lu[:, None, :] * Lg, dim=-1)
+        # only cars whose conic covers the pixel occlude it: factors with L_u < 1e-12 are 1 to 1e-12
+        a_p, a_l = torch.nonzero(Lu.detach() > 1e-12, as_tuple=True)
+        fa = f[a_p] - 1
+        Lg = torch.sigmoid(kd[fa, a_l][:, None] * (lam[a_p] - nu[fa, a_l][:, None]))  # (A, n)
+        x = torch.clamp(Lu[a_p, a_l][:, None] * Lg, max=1.0 - 1e-15)
+        T = torch.exp(torch.zeros_like(lam).index_add(0, a_p, torch.log1p(-x)))
     else:
         T = torch.ones_like(lam)
     # eq (4.14): the car's motion from camera f-1 to camera f
@@ -559,10 +563,14 @@ def metropolis_hastings(win: Window, layout: Layout, theta0, cfg: EnergyConfig =
 
 
 def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), max_iter: int = 200,
-          target: float | None = None, history: int = 20):
+          target: float | None = None, history: int = 20, log_energy: bool = False):
     """L-BFGS (strong-Wolfe line search, ``torch.optim.LBFGS``) on the same energy, gradients by
     autograd. Stops at ``max_iter`` or once the energy is at most ``target``. Returns the state and
-    the trace ``(seconds, best energy)`` per energy evaluation."""
+    the trace ``(seconds, best energy)`` per energy evaluation.
+
+    ``log_energy=True`` minimises ``ln E`` instead: the same minimisers, but a better-conditioned
+    function where ``1/S'`` (eq 4.19) makes ``E`` span many orders of magnitude; the trace still
+    records ``E``."""
     theta = torch.tensor(np.asarray(theta0, float), requires_grad=True)
     opt = torch.optim.LBFGS([theta], lr=1.0, max_iter=int(max_iter), history_size=history,
                             line_search_fn="strong_wolfe", tolerance_grad=1e-9, tolerance_change=1e-12)
@@ -576,14 +584,15 @@ def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(
     def closure():
         opt.zero_grad()
         e = energy(theta, win, layout, cfg)
-        e.backward()
+        obj = torch.log(e) if log_energy else e
+        obj.backward()
         v = float(e.detach())
         if v < best[0]:
             best[0], best[1] = v, theta.detach().numpy().copy()
         trace.append((time.perf_counter() - t0, best[0]))
         if target is not None and v <= target:
             raise _Reached
-        return e
+        return obj
 
     try:
         opt.step(closure)
