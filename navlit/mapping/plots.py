@@ -7,7 +7,7 @@ import numpy as np
 from .. import viz
 
 __all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
-           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap"]
+           "plot_map_row", "load_maps", "accuracy_table", "markdown_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap", "bench_tables"]
 
 #: colour / line style per algorithm key (Okabe–Ito)
 STYLE = {
@@ -277,3 +277,25 @@ def tiny_example():
     length = np.minimum(ranges.ravel(), 4.5)
     ends = starts + length[:, None] * np.c_[np.cos(ang), np.sin(ang)]
     return g, starts, ends
+
+
+def bench_tables(bench: dict, labels: dict) -> tuple[str, str]:
+    """Two markdown tables from ``bench.json``: the scalar metrics (value, unit, note), and per
+    algorithm the CPU seconds to reach MH-with-heat-map's 100-CPU-s energy and its best energy."""
+    scalars, reach, best = [], {}, {}
+    for r in bench["rows"]:
+        v = r["value"]
+        if isinstance(v, dict):
+            if r["metric"] == "cpu_s_to_mh_final_energy":
+                reach, reach_note = v, r.get("note", "")
+            elif r["metric"] == "best_energy":
+                best = v
+            continue
+        val = "null" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+        load = f" (load {r['load_avg']:.1f})" if r.get("load_avg") is not None else ""
+        scalars.append([f"`{r['metric']}`", val, r["unit"], r.get("note", "") + load])
+    t1 = markdown_table(["metric", "value", "unit", "how"], scalars)
+    rows = [[labels.get(k, k), "never" if s is None else f"{s:.3g}", f"{best.get(k, float('nan')) / 1e6:.3f}"]
+            for k, s in reach.items()]
+    t2 = markdown_table(["algorithm", "CPU-s to reach the target", "best energy (1e6)"], rows)
+    return t1, t2
