@@ -17,12 +17,13 @@ ifeq ($(origin NAVLIT_DATA_DIR), undefined)
 endif
 export PYTHONHASHSEED ?= 0
 
-.PHONY: help install test test-package test-notebooks book lab bench clean
+.PHONY: help install test test-package test-notebooks book lab peers clean
 
 help:
 	@echo "make test    package tests + every notebook under nbmake (NAVLIT_QUICK=1)"
 	@echo "make book    build the book into _build/html (Sphinx warnings are errors)"
 	@echo "make lab     open the notebooks in JupyterLab (needs 'pip install jupyterlab')"
+	@echo "make peers   install the benchmark peers (PGMax + jax, PoseLib) into .venv"
 	@echo "make clean   remove _build and caches (keeps .venv)"
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
@@ -48,6 +49,10 @@ book: $(STAMP)
 lab: $(STAMP)
 	@$(BIN)/python -c "import jupyterlab" 2>/dev/null || $(BIN)/python -m pip install --quiet jupyterlab
 	$(BIN)/jupyter lab book/
+
+peers: $(STAMP)
+	$(BIN)/python -m pip install --quiet -c $(CONSTRAINTS) -e ".[bench]"
+	$(BIN)/python -m pip install --quiet --no-deps pgmax==0.6.1
 
 clean:
 	rm -rf _build .pytest_cache .hypothesis

@@ -13,6 +13,7 @@ exclude_patterns:
   - "README.md"
   - "**/.ipynb_checkpoints"
   - "book/results"
+  - "book/_ext"
 
 execute:
   # Every build runs every notebook (NAVLIT_QUICK decides the sizes), so pages never show
@@ -50,10 +51,12 @@ latex:
     targetname: navlit.tex
 
 sphinx:
+  local_extensions:
+    thesis_numbers: book/_ext  # equations labelled eq-<chapter>-<n> show the thesis' number
   config:
     numfig: true
     numfig_secnum_depth: 1
-    math_numfig: true
+    math_numfig: false  # equation numbers come from the labels (book/_ext/thesis_numbers.py)
     bibtex_reference_style: author_year
     bibtex_default_style: plain
     nb_execution_raise_on_error: true

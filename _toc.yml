@@ -7,6 +7,7 @@ parts:
       - file: book/mapping/index
         sections:
           - file: book/mapping/inference
+          - file: book/mapping/experiments
   - caption: "Chapter 3: Mutual localization"
     chapters:
       - file: book/localization/index
