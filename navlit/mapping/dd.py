@@ -27,6 +27,7 @@ import numpy as np
 
 from .factors import _mp_factor, _slave_factor, energy, factor_tables
 from .graph import check_graph
+from .local import LocalSearch
 from .result import CpuClock, MapResult
 
 __all__ = ["dual_decomposition", "STEPS", "PRIMALS"]
@@ -86,7 +87,7 @@ def _step(cells, xs, mean, delta, alpha):
 
 def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 50.0, max_iters: int = 200,
                        cpu_budget_s: float | None = None, primal: str = "min_marginals",
-                       name: str | None = None) -> MapResult:
+                       local_search: bool = False, ls_share: float = 1.0, name: str | None = None) -> MapResult:
     """Subgradient DD (Alg 2). The trace holds the primal energy of the current map (``energy``),
     the best so far (``best_energy``), and the dual value (``dual``: a lower bound on every energy)."""
     graph = check_graph(graph)
@@ -98,6 +99,8 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
         raise ValueError(f"max_iters must be >= 1, got {max_iters!r}")
     if primal not in PRIMALS:
         raise ValueError(f"primal must be one of {PRIMALS}, got {primal!r}")
+    if not (0 < ls_share <= 1):
+        raise ValueError(f"ls_share must be in (0, 1], got {ls_share!r}")
     tables = factor_tables(graph, model)
     maxlen = int(graph.factor_sizes.max())
     belief = np.zeros(graph.n_cells)
@@ -107,7 +110,8 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
     delta = np.zeros(graph.n_edges)
     xs = np.zeros(graph.n_edges, np.uint8)
     votes = np.zeros(graph.n_cells)
-    clock = CpuClock()
+    ls = LocalSearch(graph, tables) if local_search else None
+    clock, ls_clock = CpuClock(), CpuClock()
     trace = {"cpu_s": [], "energy": [], "best_energy": [], "dual": [], "disagreeing": [], "alpha": []}
     best_e, best_x, best_dual = np.inf, None, -np.inf
     for t in range(int(max_iters)):
@@ -120,9 +124,16 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
             if primal == "min_marginals" and disagree:
                 _min_marginal_beliefs(ptr, cells, thf, thn, delta, belief, maxlen)
                 x = np.where(split, belief < 0, x)
-            if step == "polyak":
+            # exact coordinate descent on eq (2.15) from the decoded map, over the disagreeing cells,
+            # while it has used at most ls_share of the CPU time
+            use_ls = ls is not None and ls_clock.total <= ls_share * clock.total
+            if use_ls:
+                with ls_clock:
+                    x = x.astype(np.uint8)
+                    e_now, _, _ = ls(x, np.flatnonzero(split))
+            elif step == "polyak":
                 e_now = energy(graph, tables, x)  # the Polyak step needs the primal energy
-        if step != "polyak":
+        if not use_ls and step != "polyak":
             e_now = energy(graph, tables, x)
         if e_now < best_e:
             best_e, best_x = e_now, x.copy()
@@ -145,6 +156,6 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
         if cpu_budget_s is not None and clock.total >= cpu_budget_s:
             break
     label = name or f"DD ({step}, alpha={alpha:g})"
-    return MapResult(label, best_x.reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()}, None,
+    return MapResult(label, best_x.astype(bool).reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()}, None,
                      {"step": step, "alpha": alpha, "primal": primal, "iterations": len(trace["cpu_s"]), "best_dual": best_dual,
                       "gap": best_e - best_dual, "multipliers": delta})

@@ -22,7 +22,12 @@ STYLE = {
     "bp_sum_residual": dict(color=viz.COLORS["vermillion"], ls="--"),
     "dd": dict(color=viz.COLORS["green"], ls="-", lw=2),
     "dd_polyak": dict(color=viz.COLORS["green"], ls="--"),
+    "dd_ls": dict(color="#005a41", ls="-", lw=2.6),  # improved DD: a darker green, heavier
+    "icm": dict(color="0.45", ls="-.", lw=1.2),
 }
+
+#: the DD runs whose dual bound is drawn (dotted, in the run's colour)
+DUAL_KEYS = ("dd", "dd_polyak", "dd_ls")
 
 
 def draw_factor_graph(ax_grid, ax_graph, grid, graph, poses_xy, ends_xy):
@@ -116,10 +121,10 @@ def plot_energy(ax, records: dict, keys=None, *, dual: bool = True, title: str |
             ax.plot(max(t[-1], min_t), e[-1] / scale, label=rec["label"], **style)
             continue
         ax.plot(np.maximum(t, min_t), e / scale, label=rec["label"], drawstyle="steps-post", **style)
-        if dual and "dual" in rec["trace"] and k in ("dd", "dd_polyak"):
+        if dual and "dual" in rec["trace"] and k in DUAL_KEYS:
             d = np.maximum.accumulate(np.asarray(rec["trace"]["dual"], float))
             ax.plot(np.maximum(t, min_t), d / scale, color=style.get("color"), ls=":", lw=1.2,
-                    label=f"{rec['label']}: dual bound" if k == "dd" else None)
+                    label=f"{rec['label']}: dual bound" if k in ("dd", "dd_ls") else None)
     ax.set_xscale("log")
     ax.set_xlabel("CPU time (s)")
     ax.set_ylabel(f"energy ($10^{{{int(np.log10(scale))}}}$ nats)")

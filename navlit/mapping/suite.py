@@ -11,6 +11,7 @@ from .bp import belief_propagation
 from .dd import dual_decomposition
 from .factors import Gaussian, PiecewiseConstant, energy, factor_tables
 from .inverse import inverse_sensor_model
+from .local import icm
 from .metrics import map_scores
 from .mh import metropolis_hastings
 from .result import MapResult
@@ -21,7 +22,7 @@ __all__ = ["Algorithm", "ALGORITHMS", "FIG_2_3", "FIG_2_4", "run_algorithm", "sc
 @dataclass(frozen=True)
 class Algorithm:
     label: str
-    family: str  # "inverse", "mh", "bp", "dd"
+    family: str  # "inverse", "mh", "bp", "dd", "icm"
     kwargs: dict = field(default_factory=dict)
     model: str = "pcsm"  # which sensor model it optimises
 
@@ -39,12 +40,16 @@ ALGORITHMS: dict[str, Algorithm] = {
     "bp_sum_sequential": Algorithm("BP sum-product (sequential)", "bp", {"kind": "sum", "schedule": "sequential"}),
     "bp_sum_residual": Algorithm("BP sum-product (residual)", "bp", {"kind": "sum", "schedule": "residual"}),
     "dd_polyak": Algorithm("DD (Polyak step)", "dd", {"step": "polyak"}),
+    # improved DD: Polyak steps towards the best primal energy, and every decoded map polished by
+    # exact coordinate descent on eq (2.15) (ICM over the disagreeing cells, <= 40% of the CPU time)
+    "dd_ls": Algorithm("DD (Polyak) + ICM decoding", "dd", {"step": "polyak", "local_search": True, "ls_share": 0.4}),
+    "icm": Algorithm("ICM from all free", "icm"),
     "bp_sum_gsm": Algorithm("BP sum-product, Gaussian model", "bp", {"kind": "sum", "schedule": "sequential"}, "gsm"),
 }
 
 #: what Fig 2.3 / Fig 2.4 show
 FIG_2_3 = ("inverse", "mh", "mh_heat", "bp_sum_random", "bp_max_random", "dd", "bp_sum_random_edge",
-           "bp_sum_flooding", "bp_sum_sequential", "bp_sum_residual", "dd_polyak")
+           "bp_sum_flooding", "bp_sum_sequential", "bp_sum_residual", "dd_polyak", "dd_ls", "icm")
 FIG_2_4 = ("inverse", "mh", "mh_heat", "bp_sum_random", "dd")
 
 #: the GSM's range noise (m): about the simulator's laser noise plus half a cell of quantisation
@@ -68,6 +73,8 @@ def run_algorithm(key: str, graph, *, cpu_budget_s: float, seed: int = 0, max_it
         res = inverse_sensor_model(graph, pcsm)
     elif alg.family == "mh":
         res = metropolis_hastings(graph, model, cpu_budget_s=cpu_budget_s, seed=seed, **alg.kwargs)
+    elif alg.family == "icm":
+        res = icm(graph, model, **alg.kwargs)
     elif alg.family == "bp":
         res = belief_propagation(graph, model, cpu_budget_s=cpu_budget_s, max_sweeps=max_iters, seed=seed, **alg.kwargs)
     else:
