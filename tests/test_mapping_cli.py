@@ -10,7 +10,8 @@ from navlit.experiments import SIDECAR_SUFFIX
 from navlit.mapping import plots
 
 ARGS = ["--datasets", "procedural", "--algorithms", "inverse,mh_heat,bp_sum_sequential,dd", "--mh-budget", "0.3",
-        "--budget", "0.3", "--duration", "4", "--no-dd-steps"]
+        "--budget", "0.3", "--duration", "4", "--no-dd-steps",
+        "--no-lp-check"]
 
 
 def test_mapping_experiment_writes_results_and_resumes(tmp_path):
@@ -33,3 +34,10 @@ def test_mapping_experiment_writes_results_and_resumes(tmp_path):
     again = json.loads((out / "traces_procedural.json").read_text())["algorithms"]
     assert {k: r["final_energy"] for k, r in again.items()} == first
     assert np.isfinite(list(first.values())).all()
+    # --rerun recomputes only the named algorithms
+    ckpts = {p.name: p.stat().st_mtime for p in ckpt.rglob("*.json")}
+    subprocess.run(cmd + ["--rerun", "dd"], capture_output=True, text=True, check=True, timeout=300)
+    after = {p.name: p.stat().st_mtime for p in ckpt.rglob("*.json")}
+    assert after["dd.json"] > ckpts["dd.json"]
+    assert all(after[k] == v for k, v in ckpts.items() if k != "dd.json")
+    assert not list(ckpt.rglob(".rerun-*"))  # finished: the stamp is gone

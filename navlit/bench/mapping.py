@@ -7,7 +7,8 @@ same ray factors, each encoded as an OR factor over the cells before the hit cel
 auxiliary variable, plus a 2x2 factor between the auxiliary variable and the hit cell (a max-range
 ray: an OR over all its cells and a unary factor on the auxiliary). Both run flooding sweeps with
 damping 0.5; edge updates count the ray graph's edges once per sweep, per CPU second of the process
-(all its threads: XLA may use both cores, navlit uses one).
+(all its threads: XLA may use both cores, navlit uses one). The two are measured in turns, several
+times, in the same process: the table gives medians, the rows' ``samples`` every measurement.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from . import timeit
 
 PGMAX_SUBSAMPLE = 10  # PGMax gets every 10th ray of the cave run (building its graph is slow)
+REPEATS = 5  # interleaved navlit / PGMax measurements (the machine is shared): median and best
 
 
 def _pgmax_graph(graph, model):
@@ -63,8 +65,9 @@ def _pgmax_graph(graph, model):
     return fg, cells
 
 
-def _pgmax_rate(graph, model, n_iters):
-    """(edge updates per CPU second, per wall second, marginals P(x=1)) of PGMax flooding BP."""
+def _pgmax_runner(graph, model, n_iters):
+    """A function that runs PGMax flooding BP once and returns (edge updates per CPU second, per wall
+    second, marginals P(x=1)); compiled before it is returned."""
     import jax
     from pgmax import infer
 
@@ -72,12 +75,16 @@ def _pgmax_rate(graph, model, n_iters):
     bp = infer.BP(fg.bp_state, temperature=1.0)
     arrs = bp.init()
     jax.block_until_ready(bp.run(arrs, num_iters=n_iters, damping=0.5).ftov_msgs)  # compile
-    w, c = time.perf_counter(), time.process_time()
-    out = bp.run(arrs, num_iters=n_iters, damping=0.5)
-    jax.block_until_ready(out.ftov_msgs)
-    cpu, wall = time.process_time() - c, time.perf_counter() - w
-    marg = np.asarray(infer.get_marginals(bp.get_beliefs(out))[cells])[:, 1]
-    return n_iters * graph.n_edges / cpu, n_iters * graph.n_edges / wall, marg
+
+    def once():
+        w, c = time.perf_counter(), time.process_time()
+        out = bp.run(arrs, num_iters=n_iters, damping=0.5)
+        jax.block_until_ready(out.ftov_msgs)
+        cpu, wall = time.process_time() - c, time.perf_counter() - w
+        marg = np.asarray(infer.get_marginals(bp.get_beliefs(out))[cells])[:, 1]
+        return n_iters * graph.n_edges / cpu, n_iters * graph.n_edges / wall, marg
+
+    return once
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -120,13 +127,13 @@ def run(quick: bool = False) -> list[dict]:
                  "note": "all cells of each measured ray into CSR (factor graph build), 2 threads"})
 
     # --- BP message throughput (sum-product, PCSM closed form), full cave graph
-    def sweeps(graph, tab, n, parallel):
+    def sweeps(graph, tab, n, parallel, fused=True):
         st = B.BPState(graph, "sum")
         rng = np.random.default_rng(0)
-        B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel)  # warm up
+        B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel, fused=fused)  # warm up
         w, c = time.perf_counter(), time.process_time()
         for _ in range(n):
-            B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel)
+            B.bp_sweep(graph, tab, st, "sum", "flooding", rng, 0.5, parallel=parallel, fused=fused)
         return n * graph.n_edges / (time.perf_counter() - w), n * graph.n_edges / (time.process_time() - c), st
 
     # Rates per CPU second (process time, all threads): robust to the other work on this shared
@@ -141,31 +148,66 @@ def run(quick: bool = False) -> list[dict]:
     rows.append({"metric": "bp_sequential_edge_updates_per_s", "value": _seq_rate(g, tables, B, 2 if quick else 5),
                  "unit": "edges/CPU-s", "note": "sequential (Gauss-Seidel) schedule, 1 thread"})
 
-    # --- PGMax on every PGMAX_SUBSAMPLE-th ray, navlit on the same subgraph
+    # --- PGMax on every PGMAX_SUBSAMPLE-th ray, navlit on the same subgraph, same sweeps, same
+    # process; REPEATS interleaved measurements (the machine is shared): median and best of each
     sub = g.subgraph(np.arange(0, g.n_factors, PGMAX_SUBSAMPLE * (5 if quick else 1)))
+    sub_tab = factor_tables(sub, model)
     n_it = 10 if quick else 30
-    ours_wall, ours_cpu, st = sweeps(sub, factor_tables(sub, model), n_it, False)
-    ours_wall2, _, _ = sweeps(sub, factor_tables(sub, model), n_it, True)
-    peer_wall = None
+    reps = 2 if quick else REPEATS
+    ours, ours2, generic, peer, peer_wall, loads = [], [], [], [], [], []
     try:
-        peer_cpu, peer_wall, marg = _pgmax_rate(sub, model, n_it)
+        pgmax_once = _pgmax_runner(sub, model, n_it)
+        err = None
+    except Exception as exc:  # the peer is optional: report why it is missing
+        pgmax_once, err = None, exc
+    for _ in range(reps):
+        loads.append(os.getloadavg()[0])
+        w1, c1, st = sweeps(sub, sub_tab, n_it, False)
+        w2, _, _ = sweeps(sub, sub_tab, n_it, True)
+        generic.append(sweeps(sub, sub_tab, n_it, False, fused=False)[1])
+        ours.append((c1, w1))
+        ours2.append(w2)
+        if pgmax_once is not None:
+            pc, pw, marg = pgmax_once()
+            peer.append(pc)
+            peer_wall.append(pw)
+    ours_cpu = np.array([o[0] for o in ours])
+    ours_wall = np.array([o[1] for o in ours])
+    ours_wall2 = np.array(ours2)
+    load_note = f"load avg (1 min) {min(loads):.1f}-{max(loads):.1f} on 2 cores"
+    if pgmax_once is not None:
+        peer, peer_wall = np.array(peer), np.array(peer_wall)
         ours_marg = 1 / (1 + np.exp(-np.clip(st.L, -700, 700)))
         seen = sub.degree > 0
         agree = float(np.mean((marg[seen] > 0.5) == (ours_marg[seen] > 0.5)))
-        note = (f"{sub.n_edges} edges ({sub.n_factors} rays), {n_it} flooding sweeps; wall clock "
-                f"{peer_wall:.3g} edges/s; same map (P > 1/2) as navlit on {agree:.1%} of the observed cells")
-    except Exception as exc:  # the peer is optional: report why it is missing
+        note = (f"{sub.n_edges} edges ({sub.n_factors} rays), {n_it} flooding sweeps, median of {reps} (best "
+                f"{peer.max():.3g}); wall clock {np.median(peer_wall):.3g} edges/s; same map (P > 1/2) as navlit on "
+                f"{agree:.1%} of the observed cells; {load_note}")
+        peer_cpu = float(np.median(peer))
+    else:
         peer_cpu = None
-        note = f"PGMax unavailable ({type(exc).__name__}: {exc})"
+        note = f"PGMax unavailable ({type(err).__name__}: {err})"
     rows.append({"metric": "pgmax_edge_updates_per_s", "value": peer_cpu, "unit": "edges/CPU-s", "note": note,
-                 "peer": "pgmax 0.6.1"})
-    rows.append({"metric": "navlit_edge_updates_per_s_on_pgmax_graph", "value": ours_cpu, "unit": "edges/CPU-s",
-                 "note": f"navlit on the same subgraph, same sweeps, 1 thread; wall clock {ours_wall:.3g} edges/s"})
-    rows.append({"metric": "bp_speedup_over_pgmax", "value": None if peer_cpu is None else ours_cpu / peer_cpu,
-                 "unit": "x", "note": "per CPU second (navlit 1 thread, PGMax all its threads); target >= 10"})
-    rows.append({"metric": "bp_speedup_over_pgmax_wall", "value": None if peer_wall is None else ours_wall2 / peer_wall,
-                 "unit": "x", "note": f"wall clock, both on 2 threads (navlit {ours_wall2:.3g} edges/s); "
-                                      "shared machine, see load_avg", "load_avg": os.getloadavg()[0]})
+                 "peer": "pgmax 0.6.1", "samples": None if peer_cpu is None else peer.tolist(), "load_avg": loads})
+    rows.append({"metric": "navlit_edge_updates_per_s_on_pgmax_graph", "value": float(np.median(ours_cpu)),
+                 "unit": "edges/CPU-s", "samples": ours_cpu.tolist(),
+                 "note": f"navlit on the same subgraph, same sweeps, 1 thread, median of {reps} (best "
+                         f"{ours_cpu.max():.3g}); wall clock {np.median(ours_wall):.3g} edges/s"})
+    rows.append({"metric": "navlit_unfused_edge_updates_per_s_on_pgmax_graph", "value": float(np.median(generic)),
+                 "unit": "edges/CPU-s", "samples": list(map(float, generic)),
+                 "note": "the same with the generic (unfused) message path: the kernel before the fused PCSM sweeps"})
+    ratio = None if peer_cpu is None else ours_cpu / peer  # interleaved pairs
+    rows.append({"metric": "bp_speedup_over_pgmax", "value": None if ratio is None else float(np.median(ratio)),
+                 "unit": "x", "samples": None if ratio is None else ratio.tolist(),
+                 "note": "per CPU second (navlit 1 thread, PGMax all its threads), median over interleaved pairs"
+                         + ("" if ratio is None else f" (best {ratio.max():.3g}, worst {ratio.min():.3g})")
+                         + "; target >= 10"})
+    ratio_w = None if peer_cpu is None else ours_wall2 / peer_wall
+    rows.append({"metric": "bp_speedup_over_pgmax_wall", "value": None if ratio_w is None else float(np.median(ratio_w)),
+                 "unit": "x", "samples": None if ratio_w is None else ratio_w.tolist(),
+                 "note": f"wall clock, both on 2 threads (navlit {np.median(ours_wall2):.3g} edges/s), median"
+                         + ("" if ratio_w is None else f" (best {ratio_w.max():.3g})") + f"; shared machine, {load_note}",
+                 "load_avg": os.getloadavg()[0]})
 
     # --- CPU seconds to reach the energy MH + heat map has after mh_budget CPU-s
     mh = run_algorithm("mh_heat", g, cpu_budget_s=mh_budget)
@@ -173,7 +215,7 @@ def run(quick: bool = False) -> list[dict]:
     reach = {"mh_heat": mh.cpu_to_reach(target)}
     finals = {"mh_heat": mh.final_energy}
     for key in ("mh", "inverse", "bp_sum_random", "bp_sum_sequential", "bp_sum_residual", "bp_sum_flooding",
-                "bp_max_random", "dd", "dd_polyak"):
+                "bp_max_random", "dd", "dd_polyak", "dd_ls", "icm"):
         res = run_algorithm(key, g, cpu_budget_s=mh_budget if key == "mh" else fast_budget)
         reach[key] = res.cpu_to_reach(target)
         finals[key] = res.best_energy

@@ -4,7 +4,8 @@ Data to map (:mod:`.worlds`, :mod:`.simulate`, :mod:`.problems`) → exact ray t
 (:mod:`.raycast`) → the factor graph of eq (2.12) in CSR form (:mod:`.graph`) → forward sensor
 models as pattern factors, eq (2.27)–(2.35), and the energy (2.15) (:mod:`.factors`) →
 inference: the inverse-model baseline (:mod:`.inverse`, eq 2.8), Metropolis–Hastings (:mod:`.mh`,
-Alg 1), belief propagation (:mod:`.bp`, eq 2.19–2.23) and dual decomposition (:mod:`.dd`, Alg 2) →
+Alg 1), belief propagation (:mod:`.bp`, eq 2.19–2.23) and dual decomposition (:mod:`.dd`, Alg 2;
+with the ICM primal heuristic of :mod:`.local`; :mod:`.lp` solves its LP, and small MAPs, exactly) →
 scores (:mod:`.metrics`) and figures (:mod:`.plots`). :mod:`.suite` runs any of them by name.
 
 >>> from navlit import mapping
@@ -21,6 +22,8 @@ from .dd import dual_decomposition
 from .factors import FactorTables, Gaussian, PiecewiseConstant, energy, factor_energies, factor_tables
 from .graph import RayFactorGraph, graph_from_cell_lists, ray_factor_graph
 from .inverse import inverse_log_odds, inverse_sensor_model
+from .local import icm, local_search
+from .lp import local_polytope_lp
 from .metrics import map_scores, occupancy_auc
 from .mh import metropolis_hastings
 from .problems import MappingProblem, make_problem
@@ -31,6 +34,7 @@ from .worlds import GridSpec, coarsen, grid_for_log, procedural_cave, with_bound
 
 __all__ = [
     "belief_propagation", "dual_decomposition", "metropolis_hastings", "inverse_sensor_model", "inverse_log_odds",
+    "icm", "local_search", "local_polytope_lp",
     "PiecewiseConstant", "Gaussian", "FactorTables", "factor_tables", "energy", "factor_energies",
     "RayFactorGraph", "ray_factor_graph", "graph_from_cell_lists", "map_scores", "occupancy_auc",
     "MappingProblem", "make_problem", "cast_rays", "trace_rays", "MapResult", "Laser", "Wander",

@@ -18,6 +18,15 @@ one max-product pass of the pattern kernel), or the slaves' majority vote (``pri
 
 Step sizes (Fig 2.2): ``"constant"`` (``alpha``; the thesis used 50 with the PCSM),
 ``"sqrt"`` (``alpha / sqrt(1 + t)``) and ``"polyak"`` (``(E_best - g_t) / ||s_t||^2``).
+
+The best dual value equals the optimum of the local-polytope LP (:mod:`navlit.mapping.lp`); the
+tests check on small graphs that every dual value stays below it, that DD climbs to it, and that
+where the LP is tight the gap closes. On the cave run the dual climbs slowly (hundreds of
+iterations) and, above all, the decoded map is poor: a handful of cells decided wrongly from the
+messages are crossed by thousands of rays. ``local_search=True`` is our improved variant: every
+decoded map is polished by exact coordinate descent on eq (2.15) over the disagreeing cells
+(:func:`navlit.mapping.local.local_search`, ICM), using at most ``ls_share`` of the CPU time; with
+``step="polyak"`` the step then aims at a much better primal energy.
 """
 
 from __future__ import annotations
@@ -89,7 +98,8 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
                        cpu_budget_s: float | None = None, primal: str = "min_marginals",
                        local_search: bool = False, ls_share: float = 1.0, name: str | None = None) -> MapResult:
     """Subgradient DD (Alg 2). The trace holds the primal energy of the current map (``energy``),
-    the best so far (``best_energy``), and the dual value (``dual``: a lower bound on every energy)."""
+    the best so far (``best_energy``), and the dual value (``dual``: a lower bound on every energy).
+    ``local_search``: polish each decoded map by ICM over the disagreeing cells (see module doc)."""
     graph = check_graph(graph)
     if step not in STEPS:
         raise ValueError(f"step must be one of {STEPS}, got {step!r}")
