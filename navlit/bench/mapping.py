@@ -188,7 +188,8 @@ def run(quick: bool = False) -> list[dict]:
         peer_cpu = None
         note = f"PGMax unavailable ({type(err).__name__}: {err})"
     rows.append({"metric": "pgmax_edge_updates_per_s", "value": peer_cpu, "unit": "edges/CPU-s", "note": note,
-                 "peer": "pgmax 0.6.1", "samples": None if peer_cpu is None else peer.tolist(), "load_avg": loads})
+                 "peer": "pgmax 0.6.1", "samples": None if peer_cpu is None else peer.tolist(),
+                 "load_avg": float(np.median(loads)), "load_avgs": loads})
     rows.append({"metric": "navlit_edge_updates_per_s_on_pgmax_graph", "value": float(np.median(ours_cpu)),
                  "unit": "edges/CPU-s", "samples": ours_cpu.tolist(),
                  "note": f"navlit on the same subgraph, same sweeps, 1 thread, median of {reps} (best "

@@ -225,7 +225,7 @@ def run(args) -> None:
     bar.close()
     write_result(args.out / "summary.json", summary,
                  provenance(wall_time_s=time.perf_counter() - t_start, seeds=[s["seed"]], settings=s))
-    for dataset in s["datasets"]:  # the rerun is complete: a later --rerun recomputes again
+    for dataset in set(s["datasets"]) | ({"cave"} if s["lp_check"] else set()):  # rerun complete: a later --rerun recomputes
         _rerun_stamp(_ckpt_dir(s, dataset), s["rerun"]).unlink(missing_ok=True)
     for d, v in summary["datasets"].items():
         print(d, "best energy", {k: (round(e) if e is not None else None) for k, e in v["best_energy"].items()})
@@ -245,7 +245,15 @@ def _lp_check(args, s, bar) -> str:
     from ..mapping.suite import run_algorithm
 
     stride = LP_STRIDE[bool(args.full)]
-    path = _ckpt_dir(s, "cave") / f"lp_check_{stride}.json"
+    ckpt = _ckpt_dir(s, "cave")
+    path = ckpt / f"lp_check_{stride}.json"
+    rerun = sorted(set(s["rerun"]) & set(LP_KEYS))
+    if rerun:  # an algorithm of the check is rerun: so is the check (once per rerun, as above)
+        stamp = _rerun_stamp(ckpt, s["rerun"])
+        if not stamp.exists():
+            stamp.write_text(repr(time.time()))
+        if path.exists() and path.stat().st_mtime < float(stamp.read_text()):
+            path.unlink()
     t0 = time.perf_counter()
     if not path.exists():
         problem = make_problem("cave", duration_s=s["duration"], seed=s["seed"])

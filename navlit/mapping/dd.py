@@ -25,7 +25,8 @@ where the LP is tight the gap closes. On the cave run the dual climbs slowly (hu
 iterations) and, above all, the decoded map is poor: a handful of cells decided wrongly from the
 messages are crossed by thousands of rays. ``local_search=True`` is our improved variant: every
 decoded map is polished by exact coordinate descent on eq (2.15) over the disagreeing cells
-(:func:`navlit.mapping.local.local_search`, ICM), using at most ``ls_share`` of the CPU time; with
+(:func:`navlit.mapping.local.local_search`, ICM), doing at most ``ls_share`` of the work (counted
+in edge updates, a deterministic stand-in for CPU time); with
 ``step="polyak"`` the step then aims at a much better primal energy.
 """
 
@@ -122,6 +123,7 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
     votes = np.zeros(graph.n_cells)
     ls = LocalSearch(graph, tables) if local_search else None
     clock, ls_clock = CpuClock(), CpuClock()
+    dd_work = ls_work = 0
     trace = {"cpu_s": [], "energy": [], "best_energy": [], "dual": [], "disagreeing": [], "alpha": []}
     best_e, best_x, best_dual = np.inf, None, -np.inf
     for t in range(int(max_iters)):
@@ -135,12 +137,15 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
                 _min_marginal_beliefs(ptr, cells, thf, thn, delta, belief, maxlen)
                 x = np.where(split, belief < 0, x)
             # exact coordinate descent on eq (2.15) from the decoded map, over the disagreeing cells,
-            # while it has used at most ls_share of the CPU time
-            use_ls = ls is not None and ls_clock.total <= ls_share * clock.total
+            # while it has done at most ls_share of the work (counted in edge updates: deterministic,
+            # unlike CPU time; an iteration of DD costs one unit per edge)
+            dd_work += graph.n_edges
+            use_ls = ls is not None and ls_work <= ls_share / (1.0 - ls_share + 1e-12) * dd_work
             if use_ls:
                 with ls_clock:
                     x = x.astype(np.uint8)
                     e_now, _, _ = ls(x, np.flatnonzero(split))
+                ls_work += ls.work
             elif step == "polyak":
                 e_now = energy(graph, tables, x)  # the Polyak step needs the primal energy
         if not use_ls and step != "polyak":
@@ -165,7 +170,8 @@ def dual_decomposition(graph, model, *, step: str = "constant", alpha: float = 5
             break  # all slaves agree: the primal is optimal (dual = primal)
         if cpu_budget_s is not None and clock.total >= cpu_budget_s:
             break
-    label = name or f"DD ({step}, alpha={alpha:g})"
+    label = name or ("DD (polyak" if step == "polyak" else f"DD ({step}, alpha={alpha:g}") + (") + ICM" if ls else ")")
     return MapResult(label, best_x.astype(bool).reshape(graph.shape), {k: np.asarray(v) for k, v in trace.items()}, None,
                      {"step": step, "alpha": alpha, "primal": primal, "iterations": len(trace["cpu_s"]), "best_dual": best_dual,
-                      "gap": best_e - best_dual, "multipliers": delta})
+                      "gap": best_e - best_dual, "multipliers": delta, "local_search_cpu_s": ls_clock.total,
+                      "local_search_share_of_work": ls_work / max(ls_work + dd_work, 1)})

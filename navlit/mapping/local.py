@@ -57,7 +57,7 @@ def _flip_delta(i, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, ce
 def _icm(cand, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos, maxdeg, max_sweeps, queued):
     """Greedy single flips over ``cand`` (distinct cells, all marked in ``queued``), then, pass after
     pass, over the cells whose flip a flip has made cost differently, until no flip lowers the
-    energy or ``max_sweeps`` passes. Returns (energy change, flips, passes).
+    energy or ``max_sweeps`` passes. Returns (energy change, flips, passes, edge visits).
 
     After a flip, in each of its factors with first occupied position ``a`` before and ``b`` after:
     if ``a != b`` the cells at positions ``<= max(a, b)`` are re-queued; else (a cell behind the
@@ -72,6 +72,7 @@ def _icm(cand, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_p
     total = 0.0
     flips = 0
     sweeps = 0
+    visits = 0
     while n_q > 0 and sweeps < max_sweeps:
         sweeps += 1
         n_next = 0
@@ -81,6 +82,7 @@ def _icm(cand, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_p
             if cell_ptr[i + 1] == cell_ptr[i]:
                 continue
             dE = _flip_delta(i, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos, newfirst, newe)
+            visits += cell_ptr[i + 1] - cell_ptr[i]
             if dE < 0.0:
                 x[i] ^= 1
                 flips += 1
@@ -109,7 +111,7 @@ def _icm(cand, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_p
         n_q = n_next
     for qi in range(n_q):  # stopped by max_sweeps: leave the marks clean
         queued[queue[qi]] = False
-    return total, flips, sweeps
+    return total, flips, sweeps, visits
 
 
 class LocalSearch:
@@ -127,15 +129,19 @@ class LocalSearch:
         self.observed = np.flatnonzero(graph.degree > 0).astype(np.int64)
 
     def __call__(self, x, cells=None, max_sweeps: int = 100):
-        """Improve the flat uint8 map ``x`` in place; returns (energy, flips, passes)."""
+        """Improve the flat uint8 map ``x`` in place; returns (energy, flips, passes). ``work`` then
+        holds its cost in DD edge updates (a machine-independent stand-in for CPU time)."""
         g, t = self.graph, self.tables
         _first_positions(g.factor_ptr, g.cell_index, x, self.first)
         _factor_energies(g.factor_ptr, g.cell_index, t.theta_first, t.theta_none, x, self.ef)
         cand = self.observed if cells is None else np.unique(np.asarray(cells, np.int64))
         self.queued[cand] = True
-        _, flips, sweeps = _icm(cand, x, self.first, self.ef, g.factor_ptr, g.cell_index, t.theta_first,
-                                t.theta_none, g.cell_ptr, self.cell_factor, self.cell_pos, self.maxdeg,
-                                int(max_sweeps), self.queued)
+        _, flips, sweeps, visits = _icm(cand, x, self.first, self.ef, g.factor_ptr, g.cell_index, t.theta_first,
+                                        t.theta_none, g.cell_ptr, self.cell_factor, self.cell_pos, self.maxdeg,
+                                        int(max_sweeps), self.queued)
+        # cost in units of one DD edge update (measured on the cave run: the two set-up passes cost
+        # about 1 per edge, evaluating a flip about 1.5 per edge of the cell)
+        self.work = g.n_edges + int(1.5 * visits)
         return float(self.ef.sum()), int(flips), int(sweeps)
 
 

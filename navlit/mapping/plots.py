@@ -180,8 +180,9 @@ def as_record(result) -> dict:
 def plot_dd_steps(ax, runs, *, scale: float = 1e6):
     """Fig 2.2: DD primal energy (best so far, solid) and dual bound (dotted) per iteration for
     several step-size rules."""
-    colors = [viz.COLORS[c] for c in ("sky", "green", "vermillion", "purple", "orange")]
-    for c, run in zip(colors, runs):
+    colors = iter([viz.COLORS[c] for c in ("sky", "green", "vermillion", "purple", "orange", "blue")])
+    for run in runs:
+        c = STYLE["dd_ls"]["color"] if "ICM" in run["label"] else next(colors)  # improved DD: as in Fig 2.3
         it = np.arange(1, len(run["trace"]["energy"]) + 1)
         ax.plot(it, np.asarray(run["trace"]["best_energy"]) / scale, color=c, label=run["label"])
         ax.plot(it, np.maximum.accumulate(np.asarray(run["trace"]["dual"])) / scale, color=c, ls=":")

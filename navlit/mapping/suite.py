@@ -40,9 +40,10 @@ ALGORITHMS: dict[str, Algorithm] = {
     "bp_sum_sequential": Algorithm("BP sum-product (sequential)", "bp", {"kind": "sum", "schedule": "sequential"}),
     "bp_sum_residual": Algorithm("BP sum-product (residual)", "bp", {"kind": "sum", "schedule": "residual"}),
     "dd_polyak": Algorithm("DD (Polyak step)", "dd", {"step": "polyak"}),
-    # improved DD: Polyak steps towards the best primal energy, and every decoded map polished by
-    # exact coordinate descent on eq (2.15) (ICM over the disagreeing cells, <= 40% of the CPU time)
-    "dd_ls": Algorithm("DD (Polyak) + ICM decoding", "dd", {"step": "polyak", "local_search": True, "ls_share": 0.4}),
+    # improved DD: Alg 2 with the thesis' step, every decoded map polished by exact coordinate
+    # descent on eq (2.15) (ICM over the disagreeing cells, <= 40% of the work)
+    "dd_ls": Algorithm("DD (alpha = 50) + ICM decoding", "dd",
+                       {"step": "constant", "alpha": 50.0, "local_search": True, "ls_share": 0.4}),
     "icm": Algorithm("ICM from all free", "icm"),
     "bp_sum_gsm": Algorithm("BP sum-product, Gaussian model", "bp", {"kind": "sum", "schedule": "sequential"}, "gsm"),
 }
@@ -50,7 +51,7 @@ ALGORITHMS: dict[str, Algorithm] = {
 #: what Fig 2.3 / Fig 2.4 show
 FIG_2_3 = ("inverse", "mh", "mh_heat", "bp_sum_random", "bp_max_random", "dd", "bp_sum_random_edge",
            "bp_sum_flooding", "bp_sum_sequential", "bp_sum_residual", "dd_polyak", "dd_ls", "icm")
-FIG_2_4 = ("inverse", "mh", "mh_heat", "bp_sum_random", "dd")
+FIG_2_4 = ("inverse", "mh", "mh_heat", "bp_sum_random", "dd", "dd_ls", "icm")  # the thesis' five, then ours
 
 #: the GSM's range noise (m): about the simulator's laser noise plus half a cell of quantisation
 GSM_SIGMA = 0.1
