@@ -276,3 +276,30 @@ def test_bad_inputs_raise_clear_errors():
         gcrl.RewardCounter(3)
     with pytest.raises(ValueError, match="run_dir"):
         train(HerConfig(**TINY), None, workers=2)
+
+
+def test_collect_writes_results_of_unfinished_runs(tmp_path):
+    from navlit.experiments import gcrl as exp
+
+    cfg = HerConfig(method="ours", n_epochs=1, **TINY)
+    name = exp.run_name("FetchReach", "ours", cfg.distance_threshold, 1, 0)
+    train(cfg, tmp_path / "runs" / name, progress=None)
+    cfg_json = tmp_path / "runs" / name / "config.json"
+    cfg_json.write_text(cfg_json.read_text().replace('"n_epochs": 1', '"n_epochs": 4'))  # planned 4, done 1
+    (path,) = exp.collect(tmp_path / "runs", tmp_path / "out")
+    assert path.name == "FetchReach_ours_1cm_w1.json"
+    data = json.loads(path.read_text())
+    prov = json.loads((tmp_path / "out" / (path.name + ".provenance.json")).read_text())
+    assert data["partial"] and data["runs"][0]["epochs_done"] == 1 and data["runs"][0]["epochs_planned"] == 4
+    assert data["runs"][0]["history"][0]["reward_computations"] == data["runs"][0]["history"][0]["rollout_rewards"]
+    assert prov["seeds"] == [0] and prov["epochs_done"] == {"0": 1}
+
+
+def test_benchmark_reports_the_issue_keys():
+    from navlit.bench import gcrl as bench
+
+    rows = {r["metric"]: r for r in bench.run(quick=True)}
+    for key in ("her_reward_computations_to_0p9", "ours_reward_computations_to_0p9", "her_s_to_0p9",
+                "ours_s_to_0p9", "env_steps_per_s", "updates_per_s"):
+        assert key in rows
+    assert rows["env_steps_per_s"]["value"] > 0 and rows["updates_per_s"]["value"] > 0
