@@ -141,6 +141,74 @@ def test_essential_with_noise_pooled_no_worse_than_triples():
     assert len(errs["essential"]) >= 290 and np.all(np.isfinite(mean["essential"]))
 
 
+# Found among 10^6 random P3P rigs (navlit.mutloc.geometry.random_rigs, seeds 1000-1009): the 33
+# where the solver before the near-double-root fixes had no candidate within 1e-6 of the truth.
+# In all 33 the true gamma_1 is within 4 % (median 1e-5) of its law-of-sines bound.
+HARD_P3P = [   # P3P rigs (K = intrinsics()) where the solver before the fix found no pose within 1e-6
+    dict(pts_q=[[-0.12092193767543358, 0.051647354783194765, -0.025154234267631984], [-0.029602738434107434, -0.028896239020059222, -0.01725796923747966], [0.08279031485184984, -0.26515177487912606, -0.007172043087206453]],
+         uv_p=[[523.0434789044173, 363.3447052579179], [502.0666398495047, 345.6204228704525], [475.57432594101266, 292.9292780528709]],
+         R=[[-0.9996245112057509, 0.023133800735833873, 0.014685498295209102], [0.021968096095962807, 0.9969333350628399, -0.07510877574825701], [-0.016378014244175104, -0.0747579608068475, -0.99706720332454]],
+         t=[0.014934570176801366, -0.13235418440540456, 3.108895315846971]),
+    dict(pts_q=[[-0.25309684974812285, -0.26007253397681396, -0.06670270835227243], [0.04021667472821605, 0.13333684306739718, -0.1415387432478633], [0.24454921391868917, 0.1970845216059512, -0.14936516922531012]],
+         uv_p=[[543.9546390541755, 181.72598511334354], [474.4438391059402, 259.334566642049], [430.9806831384342, 268.33703324580375]],
+         R=[[-0.9927685692174759, -0.10102375248106447, 0.06484419332932169], [-0.11000902273966287, 0.9818331192953972, -0.1546018782891553], [-0.04804771471933045, -0.16061733184595947, -0.9858465853371582]],
+         t=[-0.2094166497480696, 0.7003753141558895, 3.1628353211659577]),
+    dict(pts_q=[[-0.0773654131685951, -0.042457639987768026, -0.07243154746049908], [0.25160706977684916, -0.12648814322691157, 0.11195113814267502], [-0.14315611539796472, 0.13422522287466804, -0.14461304862397165]],
+         uv_p=[[529.3069665364319, 241.64942363722], [411.865598009744, 192.97043354859724], [548.737522238237, 303.99508383309677]],
+         R=[[-0.9676969604130229, -0.057822607264680234, 0.24539588198767934], [-0.10713885538734864, 0.9753992147726296, -0.19265938203790306], [-0.22821888281578565, -0.21272733230605897, -0.9500859032825729]],
+         t=[-0.4616602959741692, 0.470529943397232, 1.9767441263962633]),
+    dict(pts_q=[[0.22437178954583886, 0.20249141601384452, 0.05030736182414375], [0.28211110904189246, 0.23222371914898138, 0.05203720054389524], [-0.019155741223048472, -0.2012990465006173, 0.06308393769370196]],
+         uv_p=[[508.0186267195266, 466.6045916336735], [489.2543482891025, 473.0748051519659], [598.3804316647822, 353.3462536480272]],
+         R=[[-0.9830952432907479, -0.123283351353336, 0.13536970820015523], [-0.13725626853461467, 0.985551873566691, -0.09923820462472482], [-0.12117945109241501, -0.1161409479394538, -0.9858127716988991]],
+         t=[0.08444481390410252, -0.18969308700065327, 2.38253974050789]),
+    dict(pts_q=[[0.0830200320562755, -0.024270291153689838, 0.08549860834577885], [0.18243300264680823, 0.0100118346331175, 0.07888991332428263], [-0.26322150397893485, 0.17732924643127185, 0.12886027060911506]],
+         uv_p=[[387.51249261565084, 367.8755780814654], [365.3606203275404, 375.2824021223259], [463.2587063466179, 413.4698079325083]],
+         R=[[-0.9935035604611757, -0.02390603051569263, -0.11126175019273059], [-0.00826131801801668, 0.9902577939686785, -0.13900090686355687], [0.1135007752201367, -0.13717872717469273, -0.9840221394029502]],
+         t=[0.02966817454091275, -0.026033593351901863, 3.345716960815754]),
+    dict(pts_q=[[-0.19805108983203523, -0.019579027747620714, 0.0649554834776796], [0.20742174761801885, -0.201440501986628, 0.02462317499621733], [0.024383150958707578, -0.016221530564460795, 0.04401905186693658]],
+         uv_p=[[522.1294092925413, 260.1764165177432], [451.9460242959665, 213.254125288934], [480.49532846311695, 253.7746672174108]],
+         R=[[-0.9780955019473729, -0.1584218837304838, -0.13502479707669016], [-0.16816444319988663, 0.9836776149697328, 0.06402397871680549], [0.12267807103793404, 0.08532793541826107, -0.9887715784364298]],
+         t=[0.5131274955245215, -0.16836288882779998, 3.7108093223938767]),
+]
+
+
+@pytest.mark.parametrize("k", range(len(HARD_P3P)))
+def test_hard_p3p_instances_at_the_law_of_sines_bound(k):
+    """Near-double roots: the true range sits in a cluster of the octic's roots that rounding can
+    turn complex (or push past the bound); the tangent-root, bound-start and longer Newton
+    polish recover it (criterion of the benchmark's failure count: 1e-6)."""
+    h = {key: np.array(v) for key, v in HARD_P3P[k].items()}
+    K = M.intrinsics()
+    cands = M.solve(h["pts_q"], np.zeros((0, 3)), h["uv_p"], np.zeros((0, 2)), K, K)
+    assert closest(cands, h["R"], h["t"]) < 1e-6
+
+
+def _rig_at_bound(rng, n_q, n_p):
+    """A noise-free rig whose first two q-markers make a right angle at the second, seen from
+    camera p: gamma_1 equals its law-of-sines bound and gamma_2 is a double root of (3.12a)."""
+    while True:
+        g = M.random_rig(rng, n_q, n_p)
+        X = (g.pts_q - g.t) @ g.R                       # q's markers in {p}
+        d = rng.normal(size=3)
+        d -= (d @ X[1]) / (X[1] @ X[1]) * X[1]
+        X0 = X[1] + d * rng.uniform(0.05, 0.5) / np.linalg.norm(d)
+        if X0[2] <= 0.2:
+            continue
+        pts_q = g.pts_q.copy()
+        pts_q[0] = X0 @ g.R.T + g.t
+        uv_p = M.project(g.K_p, (pts_q - g.t) @ g.R)
+        if np.all((uv_p >= 0) & (uv_p <= [960, 540])):
+            return g, (pts_q, g.pts_p, uv_p, g.uv_q, g.K_p, g.K_q)
+
+
+@pytest.mark.parametrize("n_q,n_p", [(3, 0), (2, 1)])
+def test_solutions_exactly_at_the_law_of_sines_bound(n_q, n_p):
+    rng = np.random.default_rng(77 + n_q)
+    for _ in range(60):
+        g, args = _rig_at_bound(rng, n_q, n_p)
+        assert closest(M.solve(*args), g.R, g.t) < 1e-8
+
+
 def test_batch_equals_single_calls():
     rng = np.random.default_rng(7)
     r = random_rigs(rng, 40, 2, 2)
@@ -224,6 +292,11 @@ def test_too_few_and_collinear_markers(rng):
         M.project(rig.K_p, [[0.0, 0.0, -1.0]])
     with pytest.raises(ValueError, match="method"):
         M.solve(*rig.args, method="magic")
+    # batched P3P: the compiled check names the collinear problem
+    r = random_rigs(rng, 4, 3, 0)
+    r["pts_q"][2] = line
+    with pytest.raises(ValueError, match=r"problem 2\).*collinear"):
+        M.solve_batch(r["pts_q"], r["pts_p"], r["uv_p"], r["uv_q"], r["K_p"], r["K_q"])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -273,6 +346,15 @@ def test_real_roots_match_known_roots(seed, n_real):
         np.testing.assert_allclose(M.real_roots_reference(coef), roots, atol=1e-6)
     inside = M.real_roots(coef, 0.0, 2.0)
     assert np.all((inside >= 0) & (inside <= 2.0))
+
+
+def test_real_roots_of_a_close_pair_and_a_cluster():
+    """Roots 1e-4 apart (and three within 2e-3) are separated; their error is the conditioning's
+    (ε / separation), not the iteration's."""
+    for roots, tol in (([1.0, 1.0001, 2.0, 3.0], 1e-10), ([0.5, 1.0, 1.001, 1.002, 4.0], 1e-8)):
+        got = M.real_roots(np.poly(roots)[::-1])
+        assert len(got) == len(roots)
+        np.testing.assert_allclose(got, roots, rtol=tol)
 
 
 def test_real_roots_double_root_and_bad_input():

@@ -117,53 +117,55 @@ def _arun_ws(P, Q, R, t, ws):
     return s[1] / s[0] if s[0] > 0 else 0.0
 
 
-@numba.njit(cache=True)
-def _plane_frame(P, F, c):
-    """Centroid c and an orthonormal frame F (rows e1, e2, n) of the plane of three points;
-    returns |p'₁ × p'₂| / (|p'₁|² + |p'₂|²) (0 when collinear)."""
-    for k in range(3):
-        c[k] = (P[0, k] + P[1, k] + P[2, k]) / 3.0
-    a0, a1, a2 = P[0, 0] - c[0], P[0, 1] - c[1], P[0, 2] - c[2]
-    b0, b1, b2 = P[1, 0] - c[0], P[1, 1] - c[1], P[1, 2] - c[2]
+@numba.njit(cache=True, inline="always")
+def _plane_frame(p0, p1, p2):
+    """Centroid c and an orthonormal frame (e1, e2, n) of the plane of three points (3-tuples);
+    returns (c, e1, e2, n, |p'₁ × p'₂| / (|p'₁|² + |p'₂|²)) — the last 0 when collinear."""
+    c = ((p0[0] + p1[0] + p2[0]) / 3.0, (p0[1] + p1[1] + p2[1]) / 3.0, (p0[2] + p1[2] + p2[2]) / 3.0)
+    a0, a1, a2 = p0[0] - c[0], p0[1] - c[1], p0[2] - c[2]
+    b0, b1, b2 = p1[0] - c[0], p1[1] - c[1], p1[2] - c[2]
     n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
     na = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
     scale = a0 * a0 + a1 * a1 + a2 * a2 + b0 * b0 + b1 * b1 + b2 * b2
     if na == 0.0 or nn == 0.0:
-        return 0.0
-    F[0, 0], F[0, 1], F[0, 2] = a0 / na, a1 / na, a2 / na
-    F[2, 0], F[2, 1], F[2, 2] = n0 / nn, n1 / nn, n2 / nn
-    F[1, 0] = F[2, 1] * F[0, 2] - F[2, 2] * F[0, 1]
-    F[1, 1] = F[2, 2] * F[0, 0] - F[2, 0] * F[0, 2]
-    F[1, 2] = F[2, 0] * F[0, 1] - F[2, 1] * F[0, 0]
-    return nn / scale
+        z = (0.0, 0.0, 0.0)
+        return c, z, z, z, 0.0
+    e1 = (a0 / na, a1 / na, a2 / na)
+    nv = (n0 / nn, n1 / nn, n2 / nn)
+    e2 = (nv[1] * e1[2] - nv[2] * e1[1], nv[2] * e1[0] - nv[0] * e1[2], nv[0] * e1[1] - nv[1] * e1[0])
+    return c, e1, e2, nv, nn / scale
+
+
+@numba.njit(cache=True, inline="always")
+def _in_plane(p, q, cp, cq, E0, E1, F0, F1):
+    """One point's terms of the in-plane 2×2 H: (px qx, px qy, py qx, py qy)."""
+    d0, d1, d2 = p[0] - cp[0], p[1] - cp[1], p[2] - cp[2]
+    g0, g1, g2 = q[0] - cq[0], q[1] - cq[1], q[2] - cq[2]
+    px = d0 * E0[0] + d1 * E0[1] + d2 * E0[2]
+    py = d0 * E1[0] + d1 * E1[1] + d2 * E1[2]
+    qx = g0 * F0[0] + g1 * F0[1] + g2 * F0[2]
+    qy = g0 * F1[0] + g1 * F1[1] + g2 * F1[2]
+    return px * qx, px * qy, py * qx, py * qy
 
 
 @numba.njit(cache=True)
-def _arun3(P, Q, R, t, ws):
-    """Arun's method (eq 3.18–3.23, reflection fix) for exactly three points in closed form;
-    ``ws`` is a (4, 3, 3) work array. Returns the collinearity measure (0 = degenerate)."""
-    E, F, w = ws[0], ws[1], ws[2]
-    pc, qc = w[0], w[1]
-    dp = _plane_frame(P, E, pc)
-    dq = _plane_frame(Q, F, qc)
+def _arun3_t(p0, p1, p2, q0, q1, q2):
+    """Arun's method (eq 3.18–3.23, reflection fix) for exactly three points in closed form, on
+    3-tuples (no arrays: nothing to allocate or reference-count). Returns (R as a row-major
+    9-tuple, t, collinearity measure — 0 = degenerate)."""
+    cp, E0, E1, Epn, dp = _plane_frame(p0, p1, p2)
+    cq, F0, F1, F2, dq = _plane_frame(q0, q1, q2)
     if dp == 0.0 or dq == 0.0:
-        return 0.0
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
     # 2×2 H in the plane frames: A[a, b] = Σ (p'ᵢ·e_a)(q'ᵢ·f_b)
-    A00 = A01 = A10 = A11 = 0.0
-    for i in range(3):
-        px = py = qx = qy = 0.0
-        for k in range(3):
-            pk = P[i, k] - pc[k]
-            qk = Q[i, k] - qc[k]
-            px += pk * E[0, k]
-            py += pk * E[1, k]
-            qx += qk * F[0, k]
-            qy += qk * F[1, k]
-        A00 += px * qx
-        A01 += px * qy
-        A10 += py * qx
-        A11 += py * qy
+    a0 = _in_plane(p0, q0, cp, cq, E0, E1, F0, F1)
+    a1 = _in_plane(p1, q1, cp, cq, E0, E1, F0, F1)
+    a2 = _in_plane(p2, q2, cp, cq, E0, E1, F0, F1)
+    A00 = a0[0] + a1[0] + a2[0]
+    A01 = a0[1] + a1[1] + a2[1]
+    A10 = a0[2] + a1[2] + a2[2]
+    A11 = a0[3] + a1[3] + a2[3]
     # planar rotation (normal to normal) vs planar reflection (normal to −normal): larger trace
     C, S = A00 + A11, A01 - A10
     Cr, Sr = A00 - A11, A01 + A10
@@ -174,15 +176,32 @@ def _arun3(P, Q, R, t, ws):
         h = np.sqrt(Cr * Cr + Sr * Sr)
         c, s, sg = Cr / h, Sr / h, -1.0
     # R e1 = c f1 + s f2,  R e2 = sg(−s f1 + c f2),  R n = sg n_q: R = Σ (R e_a) e_aᵀ
+    r1 = (c * F0[0] + s * F1[0], c * F0[1] + s * F1[1], c * F0[2] + s * F1[2])
+    r2 = (sg * (-s * F0[0] + c * F1[0]), sg * (-s * F0[1] + c * F1[1]), sg * (-s * F0[2] + c * F1[2]))
+    r3 = (sg * F2[0], sg * F2[1], sg * F2[2])
+    R = (r1[0] * E0[0] + r2[0] * E1[0] + r3[0] * Epn[0], r1[0] * E0[1] + r2[0] * E1[1] + r3[0] * Epn[1],
+         r1[0] * E0[2] + r2[0] * E1[2] + r3[0] * Epn[2],
+         r1[1] * E0[0] + r2[1] * E1[0] + r3[1] * Epn[0], r1[1] * E0[1] + r2[1] * E1[1] + r3[1] * Epn[1],
+         r1[1] * E0[2] + r2[1] * E1[2] + r3[1] * Epn[2],
+         r1[2] * E0[0] + r2[2] * E1[0] + r3[2] * Epn[0], r1[2] * E0[1] + r2[2] * E1[1] + r3[2] * Epn[1],
+         r1[2] * E0[2] + r2[2] * E1[2] + r3[2] * Epn[2])
+    t = (cq[0] - (R[0] * cp[0] + R[1] * cp[1] + R[2] * cp[2]),
+         cq[1] - (R[3] * cp[0] + R[4] * cp[1] + R[5] * cp[2]),
+         cq[2] - (R[6] * cp[0] + R[7] * cp[1] + R[8] * cp[2]))
+    return R, t, min(dp, dq)
+
+
+@numba.njit(cache=True)
+def _arun3(P, Q, R, t):
+    """:func:`_arun3_t` on 3×3 arrays of points (rows), filling R, t; returns the collinearity
+    measure (0 = degenerate)."""
+    Rt, tt, d = _arun3_t((P[0, 0], P[0, 1], P[0, 2]), (P[1, 0], P[1, 1], P[1, 2]), (P[2, 0], P[2, 1], P[2, 2]),
+                         (Q[0, 0], Q[0, 1], Q[0, 2]), (Q[1, 0], Q[1, 1], Q[1, 2]), (Q[2, 0], Q[2, 1], Q[2, 2]))
     for a in range(3):
-        r1 = c * F[0, a] + s * F[1, a]
-        r2 = sg * (-s * F[0, a] + c * F[1, a])
-        r3 = sg * F[2, a]
+        t[a] = tt[a]
         for b in range(3):
-            R[a, b] = r1 * E[0, b] + r2 * E[1, b] + r3 * E[2, b]
-    for a in range(3):
-        t[a] = qc[a] - (R[a, 0] * pc[0] + R[a, 1] * pc[1] + R[a, 2] * pc[2])
-    return min(dp, dq)
+            R[a, b] = Rt[3 * a + b]
+    return d
 
 
 def _check_pairs(P, Q):
@@ -202,7 +221,7 @@ def arun(P, Q) -> tuple[np.ndarray, np.ndarray]:
     points are collinear (the rotation about their line is then undetermined)."""
     P, Q = _check_pairs(P, Q)
     R, t = np.empty((3, 3)), np.empty(3)
-    ratio = _arun3(P, Q, R, t, np.empty((4, 3, 3))) if len(P) == 3 else _arun(P, Q, R, t)
+    ratio = _arun3(P, Q, R, t) if len(P) == 3 else _arun(P, Q, R, t)
     if ratio < 1e-10:
         raise ValueError("absolute orientation is degenerate: the points are collinear or coincident")
     return R, t

@@ -1,15 +1,26 @@
 """Real roots of a polynomial in an interval, compiled (the octic of eq 3.17 in γ₁).
 
 The roots of ``f`` in ``[lo, hi]`` are separated by the roots of ``f'`` there, which are
-separated by those of ``f''``, and so on down to a linear polynomial. Going back up, ``f^(k)``
-is monotonic between consecutive roots of ``f^(k+1)``, so each such piece holds at most one
-root, found by Newton's method safeguarded with bisection (the derivative is the polynomial of
-the level below). This is exact isolation, needs no complex arithmetic, and for a degree-8
-polynomial costs 1–2 µs — a companion-matrix eigenvalue solve costs ~20 µs in numba.
-A critical point where ``|f|`` is at rounding level is returned as a (double) root; the solver
-uses a looser tolerance and lets Newton's method on the original equations decide.
+separated by those of ``f''``, and so on down to a quadratic (solved in closed form). Going back
+up, ``f^(k)`` is monotonic between consecutive roots of ``f^(k+1)``, so each such piece holds at
+most one root, found by a safeguarded iteration (bisection whenever a step would leave the
+bracket or fails to halve). The step is Chebyshev's, (f/f')(1 + f f''/(2 f'²)) — cubic
+convergence for one division more than Newton's, with f'' from the same Horner pass — and
+falls back to Newton's where its correction is large, so that a small step always means a
+nearby root. Each piece starts at the root of a local model: the secant; the quadratic with zero
+slope at a critical end; the cubic Hermite with zero slopes at both ends (one Newton step on
+3s² − 2s³ = r instead of its trigonometric solution). About three evaluations per root, no
+complex arithmetic, and exact isolation: ~1 µs for a degree-8 polynomial, where a
+companion-matrix eigenvalue solve costs ~20 µs in numba.
 
-The numpy reference is :func:`real_roots_reference` (``numpy.roots`` = companion eigenvalues).
+A critical point where ``|f|`` is at rounding level is returned as a (double) root — the
+solver uses a loose tolerance (1e-4 relative) and lets Newton's method on the original
+equations decide, because rounding can turn a near-double root of the octic into a complex pair.
+
+The compiled kernel works on one work table (``_roots_table``) and indexes it instead of taking
+rows as views: numba reference-counts array views and array arguments with atomic operations,
+which cost as much as the arithmetic. The numpy reference is :func:`real_roots_reference`
+(``numpy.roots`` = companion eigenvalues).
 """
 
 from __future__ import annotations
@@ -20,39 +31,54 @@ import numpy as np
 __all__ = ["real_roots", "real_roots_reference", "root_bound"]
 
 _MAXDEG = 16
+_FM = {"contract"}   # fused multiply-add only (no NaN/inf or reassociation assumptions)
 
 
-@numba.njit(cache=True, inline="always")
-def _horner(c, n, x):
-    """f(x) for ascending coefficients c[0..n]."""
-    v = c[n]
+@numba.njit(cache=True, inline="always", fastmath=_FM)
+def _horner(D, k, n, x):
+    """f(x) for ascending coefficients D[k, 0..n] (a row of the derivative table; indexing the
+    table instead of taking the row as a view avoids reference counting in the hot loop)."""
+    v = D[k, n]
     for i in range(n - 1, -1, -1):
-        v = v * x + c[i]
+        v = v * x + D[k, i]
     return v
 
 
-@numba.njit(cache=True, inline="always")
-def _horner2(c, n, x):
+@numba.njit(cache=True, inline="always", fastmath=_FM)
+def _horner2(D, k, n, x):
     """(f(x), f'(x)) in one pass."""
-    p = c[n]
+    p = D[k, n]
     d = 0.0
     for i in range(n - 1, -1, -1):
         d = d * x + p
-        p = p * x + c[i]
+        p = p * x + D[k, i]
     return p, d
 
 
-@numba.njit(cache=True, inline="always")
-def _horner_abs(c, n, x):
+@numba.njit(cache=True, inline="always", fastmath=_FM)
+def _horner3(D, k, n, x):
+    """(f(x), f'(x), f''(x)/2) in one pass."""
+    p = D[k, n]
+    d = 0.0
+    dd = 0.0
+    for i in range(n - 1, -1, -1):
+        dd = dd * x + d
+        d = d * x + p
+        p = p * x + D[k, i]
+    return p, d, dd
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FM)
+def _horner_abs(D, k, n, x):
     """Σ |c_i| |x|^i, the rounding scale of f(x)."""
     ax = abs(x)
-    v = abs(c[n])
+    v = abs(D[k, n])
     for i in range(n - 1, -1, -1):
-        v = v * ax + abs(c[i])
+        v = v * ax + abs(D[k, i])
     return v
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=_FM)
 def _split(a, b):
     """Bisection point: geometric when the bracket spans a wide positive (or negative) range."""
     if a > 0.0 and b > 4.0 * a:
@@ -62,27 +88,38 @@ def _split(a, b):
     return 0.5 * (a + b)
 
 
-@numba.njit(cache=True, inline="always")
-def _safe_newton(c, n, a, b, fa, fb, flat_a, flat_b, step_tol):
-    """The root of f (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
-    Newton's method, bisecting whenever Newton would leave the bracket or fails to halve the
-    step (Numerical Recipes' rtsafe). Stops after a Newton step smaller than ``step_tol``·|x|
-    (in the quadratic regime the result is then accurate to about step_tol²).
+@numba.njit(cache=True, inline="always", fastmath=_FM)
+def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
+    """The root of f = D[k] (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
+    Chebyshev's (or Newton's) step, bisecting whenever it would leave the bracket or fails to
+    halve the step (Numerical Recipes' rtsafe). Stops after a step smaller than ``step_tol``·|x|
+    (the result is then accurate to about step_tol² or better).
 
-    When both ends are critical points (``flat_a``, ``flat_b``: f' = 0 there), Newton starts at
-    the root of the cubic Hermite interpolant with zero end slopes, f(a) + (f(b) − f(a))(3s² − 2s³)."""
+    Starts at the root of a local model: the secant when neither end is critical; when one end
+    is a critical point (``flat_a``/``flat_b``: f' = 0 there) the quadratic with zero slope there;
+    when both are, the cubic Hermite interpolant with zero end slopes, f(a) + (f(b) − f(a))(3s² − 2s³)."""
+    r = fa / (fa - fb)
     if flat_a and flat_b:
-        r = fa / (fa - fb)
-        x = a + (b - a) * (0.5 - np.sin(np.arcsin(1.0 - 2.0 * r) / 3.0))
-        if not (a < x < b):
-            x = _split(a, b)
+        # 3s² − 2s³ = r: start at the root of its quadratic model at the nearer end, one Newton step
+        sh = np.sqrt(r / 3.0) if r < 0.5 else 1.0 - np.sqrt((1.0 - r) / 3.0)
+        g = sh * sh * (3.0 - 2.0 * sh) - r
+        dg = 6.0 * sh * (1.0 - sh)
+        if dg > 0.0:
+            sh -= g / dg
+        x = a + (b - a) * sh
+    elif flat_a:
+        x = a + (b - a) * np.sqrt(r)
+    elif flat_b:
+        x = b - (b - a) * np.sqrt(1.0 - r)
     else:
+        x = a + (b - a) * r
+    if not (a < x < b):
         x = _split(a, b)
     if fa > 0.0:          # orient so that f(a) < 0 < f(b)
         a, b = b, a
     dxold = abs(b - a)
     dx = dxold
-    f, df = _horner2(c, n, x)
+    f, df, h = _horner3(D, k, n, x)
     for _ in range(200):
         if f == 0.0:
             return x
@@ -91,10 +128,18 @@ def _safe_newton(c, n, a, b, fa, fb, flat_a, flat_b, step_tol):
         else:
             b = x
         lo, hi = min(a, b), max(a, b)
-        newton_ok = df != 0.0 and lo < x - f / df < hi and abs(2.0 * f) <= abs(dxold * df)
+        # Chebyshev's step (f/f')(1 + f f''/(2 f'²)) (cubic convergence, one division) where its
+        # correction to Newton's is small (near the root); Newton's where not, so that a small
+        # step always means a nearby root
+        inv = 1.0 / df if df != 0.0 else 0.0
+        step = f * inv
+        corr = step * h * inv
+        if abs(corr) < 0.5:
+            step = step * (1.0 + corr)
+        newton_ok = df != 0.0 and lo < x - step < hi and abs(2.0 * step) <= abs(dxold)
         dxold = dx
         if newton_ok:
-            dx = f / df
+            dx = step
             x -= dx
             if abs(dx) <= step_tol * abs(x):
                 return x
@@ -104,42 +149,50 @@ def _safe_newton(c, n, a, b, fa, fb, flat_a, flat_b, step_tol):
             x = xn
         if hi - lo <= 4e-16 * max(abs(lo), abs(hi)):
             return x
-        f, df = _horner2(c, n, x)
+        f, df, h = _horner3(D, k, n, x)
     return x
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FM)
 def _real_roots(coef, lo, hi, out, tangent_tol=1e-11):
     """Roots of ascending ``coef`` in [lo, hi] into ``out``; returns how many (sorted)."""
     m = coef.shape[0]
-    return _real_roots_ws(coef, lo, hi, out, np.empty((m, m)), np.empty(m + 1), np.empty(m + 1), tangent_tol)
+    W = np.empty((m + 2, m + 1))   # n = m - 1: rows 0..n, n+1, n+2; n+2 columns
+    for i in range(m):
+        W[0, i] = coef[i]
+    k = _roots_table(W, m - 1, lo, hi, tangent_tol)
+    for j in range(k):
+        out[j] = W[m, j]
+    return k
 
 
-@numba.njit(cache=True)
-def _real_roots_ws(coef, lo, hi, out, D, pts, newp, tangent_tol):
-    """:func:`_real_roots` with caller-provided work arrays D (≥ n+1 × n+1), pts, newp (≥ n+2).
-    A critical point where |f| ≤ ``tangent_tol`` · Σ|cᵢ||x|ⁱ is returned as a (double) root."""
-    n = coef.shape[0] - 1
-    while n > 0 and coef[n] == 0.0:
+@numba.njit(cache=True, fastmath=_FM)
+def _roots_table(W, n, lo, hi, tangent_tol):
+    """Roots in [lo, hi] of the polynomial with ascending coefficients W[0, 0..n]; returns how
+    many; they are left sorted in W[n + 1, :count] (n as given, before dropping zero leading
+    coefficients). W (≥ n+3 rows, ≥ n+2 columns) is the work
+    table: rows 0..n the derivatives (row k = f⁽ᵏ⁾, degree n − k), rows n+1, n+2 the current and
+    next level's points — one array, indexed rather than sliced, so that the compiled loop does
+    no reference counting. A critical point where |f| ≤ ``tangent_tol`` · Σ|cᵢ||x|ⁱ is returned
+    as a (double) root."""
+    P, NP = n + 1, n + 2          # rows of the current and the next level's points (of the given n)
+    while n > 0 and W[0, n] == 0.0:
         n -= 1
     if n == 0 or not (lo < hi):
         return 0
-    # derivative table: D[k] = k-th derivative, degree n - k
-    for i in range(n + 1):
-        D[0, i] = coef[i]
-    for k in range(1, n + 1):
+    for k in range(1, n + 1):     # derivative table
         for i in range(n - k + 1):
-            D[k, i] = D[k - 1, i + 1] * (i + 1)
-    # the lowest level solved in closed form: D[n-1] (linear) or D[n-2] (quadratic)
+            W[k, i] = W[k - 1, i + 1] * (i + 1)
+    # the lowest level solved in closed form: row n-1 (linear) or n-2 (quadratic)
     npts = 0
     if n == 1:
-        r = -coef[0] / coef[1]
+        r = -W[0, 0] / W[0, 1]
         if lo <= r <= hi:
-            pts[0] = r
+            W[P, 0] = r
             npts = 1
         kstart = -1
     else:
-        qa, qb, qc = D[n - 2, 2], D[n - 2, 1], D[n - 2, 0]
+        qa, qb, qc = W[n - 2, 2], W[n - 2, 1], W[n - 2, 0]
         disc = qb * qb - 4.0 * qa * qc
         if disc >= 0.0:
             sq = np.sqrt(disc)
@@ -149,46 +202,43 @@ def _real_roots_ws(coef, lo, hi, out, D, pts, newp, tangent_tol):
             if r1 > r2:
                 r1, r2 = r2, r1
             if lo < r1 < hi:
-                pts[npts] = r1
+                W[P, npts] = r1
                 npts += 1
             if lo < r2 < hi and r2 > r1:
-                pts[npts] = r2
+                W[P, npts] = r2
                 npts += 1
         kstart = n - 3
-    for k in range(kstart, -1, -1):  # level k: polynomial D[k] of degree n - k
+    for k in range(kstart, -1, -1):  # level k: polynomial W[k] of degree n - k
         deg = n - k
-        c = D[k]
         nn = 0
         a = lo
-        fa = _horner(c, deg, a)
+        fa = _horner(W, k, deg, a)
         for j in range(npts + 1):
-            b = pts[j] if j < npts else hi
-            fb = _horner(c, deg, b)
+            b = W[P, j] if j < npts else hi
+            fb = _horner(W, k, deg, b)
             if fa == 0.0:
-                if nn == 0 or newp[nn - 1] < a:
-                    newp[nn] = a
+                if nn == 0 or W[NP, nn - 1] < a:
+                    W[NP, nn] = a
                     nn += 1
             elif fb != 0.0 and (fa < 0.0) != (fb < 0.0):
-                newp[nn] = _safe_newton(c, deg, a, b, fa, fb, j > 0, j < npts, 1e-8 if k == 0 else 1e-5)
+                W[NP, nn] = _safe_newton(W, k, deg, a, b, fa, fb, j > 0, j < npts, 1e-8 if k == 0 else 1e-5)
                 nn += 1
-            elif k == 0 and j < npts and abs(fb) <= tangent_tol * _horner_abs(c, deg, b):
+            elif k == 0 and j < npts and abs(fb) <= tangent_tol * _horner_abs(W, k, deg, b):
                 # tangent (double) root at a critical point
-                if nn == 0 or newp[nn - 1] < b:
-                    newp[nn] = b
+                if nn == 0 or W[NP, nn - 1] < b:
+                    W[NP, nn] = b
                     nn += 1
             a, fa = b, fb
-        if fa == 0.0 and (nn == 0 or newp[nn - 1] < hi):
-            newp[nn] = hi
+        if fa == 0.0 and (nn == 0 or W[NP, nn - 1] < hi):
+            W[NP, nn] = hi
             nn += 1
         for j in range(nn):
-            pts[j] = newp[j]
+            W[P, j] = W[NP, j]
         npts = nn
-    for j in range(npts):
-        out[j] = pts[j]
     return npts
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FM)
 def _root_bound(coef):
     """Fujiwara's bound on |roots| of ascending ``coef``."""
     n = coef.shape[0] - 1

@@ -20,6 +20,19 @@ Arun's method gives ``R, t``. Every candidate is scored by
 eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
 compete and the fourth marker picks the root. With five or more markers the candidates of the
 essential-matrix form (3.30) (§3.3.6, :mod:`navlit.mutloc.essential`) join them.
+
+**Near-double roots.** The hard noise-free instances are those where a true range is at (or
+within a few per cent of) its law-of-sines bound γ_i ≤ ‖k_i − k_j‖ / sin θ_ij — a right angle
+at marker j, where γ_j is a double root of its quadratic (3.12a). The octic then has a cluster of
+two or three roots, and in double precision the true one can drift past the bound (by ~ε^(1/3))
+or merge with its neighbours into a complex pair; the three-equation system itself stays
+regular there. So the bound has a margin (:data:`HI_MARGIN`), a slightly negative discriminant
+counts as a double root (:data:`DISC_CLAMP`), any critical point of the octic with a small
+value is tried as a root (:data:`TANGENT_TOL`), Newton is also started from the bound itself
+when the octic nearly vanishes there (:data:`BOUND_TOL`), and Newton may take up to
+:data:`NEWTON_ITERS` (linearly convergent) steps; a start that converges to a solution with
+residual ≤ 1e-10 is kept. On 10⁶ random P3P rigs this took the failures (no candidate within
+1e-6) from 33 to 0 (``tests/test_mutloc.py::HARD_P3P`` holds six of them).
 """
 
 from __future__ import annotations
@@ -32,8 +45,8 @@ import numpy as np
 
 from . import _octic
 from .geometry import bearings, check_intrinsics
-from .orientation import _arun3
-from .roots import _real_roots_ws, _root_bound
+from .orientation import _arun3_t
+from .roots import _root_bound, _roots_table
 
 __all__ = ["Candidate", "BatchSolution", "NoValidRootError", "Octic", "octic", "solve", "solve_batch",
            "refine", "reprojection_error", "triples", "split_name"]
@@ -104,35 +117,45 @@ def triples(n_q: int, n_p: int, max_triples: int | None = None) -> np.ndarray:
 # compiled kernels
 
 
+# The kernels pass small vectors as tuples and index whole arrays instead of slicing them: array
+# views and array arguments of compiled calls are reference-counted with atomic operations, which
+# cost a third of the solve time when every helper took arrays.
+
+HI_MARGIN = 1e-5       # relative slack of the law-of-sines bound (see _triple_ranges)
+DISC_CLAMP = 1e-6      # a quadratic's discriminant this far below 0 (relative) counts as a double root
+NEWTON_ITERS = 40      # Newton's method on (3.12) converges linearly near a double solution
+TANGENT_TOL = 1e-4     # a critical point of the octic with |f| below this (relative) is tried as a double root
+BOUND_TOL = 1e-6       # |f| this small (relative) at a law-of-sines bound: also start Newton there
+
+
 @numba.njit(cache=True, inline="always")
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+@numba.njit(cache=True, inline="always")
+def _dist2(a, b):
+    """‖a − b‖²."""
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+@numba.njit(cache=True, inline="always")
+def _row(A, i):
+    """Row i of an (n, 3) array as a 3-tuple."""
+    return A[i, 0], A[i, 1], A[i, 2]
+
+
 @numba.njit(cache=True)
-def _pair(same, km, bm, kn, bn, e):
+def _pair(same, km, bm, kn, bn):
     """Coefficients of the distance equation of markers m, n (eq 3.12) in their ranges
     (x_m, x_n): e = (a, b, c, d, f, g, w) for a x_m² + b x_n² + c x_m x_n + d x_m + f x_n + g = 0;
     w = ‖b_m − b_n‖² for a same-side pair (then c = −2 + w), −1 for a mixed pair."""
     if same:   # ‖x_m b_m − x_n b_n‖² = ‖k_m − k_n‖²  (3.12a)
-        w0, w1, w2 = bm[0] - bn[0], bm[1] - bn[1], bm[2] - bn[2]
-        w = w0 * w0 + w1 * w1 + w2 * w2
-        e[0] = 1.0
-        e[1] = 1.0
-        e[2] = -2.0 + w
-        e[3] = 0.0
-        e[4] = 0.0
-        dx, dy, dz = km[0] - kn[0], km[1] - kn[1], km[2] - kn[2]
-        e[5] = -(dx * dx + dy * dy + dz * dz)
-        e[6] = w
-    else:      # ‖x_m b_m − k_n‖² = ‖k_m − x_n b_n‖²  (3.12b, c)
-        e[0] = 1.0
-        e[1] = -1.0
-        e[2] = 0.0
-        e[3] = -2.0 * _dot(bm, kn)
-        e[4] = 2.0 * _dot(km, bn)
-        e[5] = _dot(kn, kn) - _dot(km, km)
-        e[6] = -1.0
+        w = _dist2(bm, bn)
+        return 1.0, 1.0, -2.0 + w, 0.0, 0.0, -_dist2(km, kn), w
+    # ‖x_m b_m − k_n‖² = ‖k_m − x_n b_n‖²  (3.12b, c)
+    return 1.0, -1.0, 0.0, -2.0 * _dot(bm, kn), 2.0 * _dot(km, bn), _dot(kn, kn) - _dot(km, km), -1.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -146,282 +169,313 @@ def _ev(e, x, y):
 
 
 @numba.njit(cache=True)
-def _quad_roots(a, b, c, out):
-    """Real roots of a x² + b x + c (a = ±1 here); a slightly negative discriminant counts as 0."""
+def _quad_roots(a, b, c):
+    """Real roots of a x² + b x + c (a = ±1 here) as (count, r0, r1); a discriminant slightly
+    below zero (by :data:`DISC_CLAMP` of b² + 4|ac|) counts as a double root."""
     disc = b * b - 4.0 * a * c
     scale = b * b + 4.0 * abs(a * c)
     if disc < 0.0:
-        if disc < -1e-10 * scale:
-            return 0
+        if disc < -DISC_CLAMP * scale:
+            return 0, 0.0, 0.0
         disc = 0.0
     sq = np.sqrt(disc)
     qq = -0.5 * (b + (sq if b >= 0 else -sq))
     if qq == 0.0:
-        out[0] = 0.0
-        return 1
-    out[0] = qq / a
-    out[1] = c / qq
-    return 2
+        return 1, 0.0, 0.0
+    return 2, qq / a, c / qq
 
 
 @numba.njit(cache=True)
-def _solve3(e12, e23, e13, x):
-    """Newton steps on the three equations for the ranges x (in place); returns max |residual|.
-    Gives up early when the residual does not shrink (a wrong start)."""
+def _solve3(e12, e23, e13, x0, x1, x2):
+    """Newton's method on the three equations for the ranges from (x0, x1, x2); returns the
+    polished ranges and max |residual|. Stops when the step is at rounding level or the residual
+    no longer shrinks; gives up early from a wrong start. Near a double solution Newton converges
+    only linearly (halving the error per step), hence up to :data:`NEWTON_ITERS` steps."""
     prev = np.inf
-    for it in range(10):
-        f0 = _ev(e12, x[0], x[1])
-        f1 = _ev(e23, x[1], x[2])
-        f2 = _ev(e13, x[0], x[2])
-        s = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    for it in range(NEWTON_ITERS):
+        f0 = _ev(e12, x0, x1)
+        f1 = _ev(e23, x1, x2)
+        f2 = _ev(e13, x0, x2)
+        s = x0 * x0 + x1 * x1 + x2 * x2
         res = max(abs(f0), abs(f1), abs(f2))
-        if res <= 1e-15 * s or (it >= 2 and res > 1e-4 * s and res > 0.5 * prev):
+        if res <= 1e-15 * s or (it >= 2 and res > 1e-4 * s and res > 0.5 * prev) or (it >= 10 and res >= prev):
             break
         prev = res
         # Jacobian rows: d/dx0, d/dx1, d/dx2
-        j00 = 2 * e12[0] * x[0] + e12[2] * x[1] + e12[3]
-        j01 = 2 * e12[1] * x[1] + e12[2] * x[0] + e12[4]
-        j11 = 2 * e23[0] * x[1] + e23[2] * x[2] + e23[3]
-        j12 = 2 * e23[1] * x[2] + e23[2] * x[1] + e23[4]
-        j20 = 2 * e13[0] * x[0] + e13[2] * x[2] + e13[3]
-        j22 = 2 * e13[1] * x[2] + e13[2] * x[0] + e13[4]
+        j00 = 2 * e12[0] * x0 + e12[2] * x1 + e12[3]
+        j01 = 2 * e12[1] * x1 + e12[2] * x0 + e12[4]
+        j11 = 2 * e23[0] * x1 + e23[2] * x2 + e23[3]
+        j12 = 2 * e23[1] * x2 + e23[2] * x1 + e23[4]
+        j20 = 2 * e13[0] * x0 + e13[2] * x2 + e13[3]
+        j22 = 2 * e13[1] * x2 + e13[2] * x0 + e13[4]
         # J = [[j00, j01, 0], [0, j11, j12], [j20, 0, j22]]
         det = j00 * (j11 * j22) - j01 * (-j12 * j20)
         if det == 0.0 or not np.isfinite(det):
             break
-        d0 = (f0 * (j11 * j22) - j01 * (f1 * j22 - j12 * f2)) / det
-        d1 = (j00 * (f1 * j22 - j12 * f2) - f0 * (-j12 * j20)) / det
-        d2 = (j00 * j11 * f2 + j01 * f1 * j20 - f0 * j11 * j20) / det
-        x[0] -= d0
-        x[1] -= d1
-        x[2] -= d2
-        if abs(d0) + abs(d1) + abs(d2) <= 1e-15 * (abs(x[0]) + abs(x[1]) + abs(x[2])):
+        idet = 1.0 / det
+        d0 = (f0 * (j11 * j22) - j01 * (f1 * j22 - j12 * f2)) * idet
+        d1 = (j00 * (f1 * j22 - j12 * f2) - f0 * (-j12 * j20)) * idet
+        d2 = (j00 * j11 * f2 + j01 * f1 * j20 - f0 * j11 * j20) * idet
+        x0 -= d0
+        x1 -= d1
+        x2 -= d2
+        if abs(d0) + abs(d1) + abs(d2) <= 1e-15 * (abs(x0) + abs(x1) + abs(x2)):
             break
-    r = max(abs(_ev(e12, x[0], x[1])), abs(_ev(e23, x[1], x[2])))
-    return max(r, abs(_ev(e13, x[0], x[2])))
+    r = max(abs(_ev(e12, x0, x1)), abs(_ev(e23, x1, x2)))
+    return x0, x1, x2, max(r, abs(_ev(e13, x0, x2)))
 
 
-WS_SIZE = 7 * 3 + 9 + 9 + 81 + 10 + 10 + 2 + 2 + 3 + MAX_ROOTS
+ROOT_ROWS = 8 + 3      # rows of the root finder's work table (degree 8: _roots_table)
+
+
+@numba.njit(cache=True, inline="always")
+def _horner_row(W, n, x):
+    v = W[0, n]
+    for i in range(n - 1, -1, -1):
+        v = v * x + W[0, i]
+    return v
+
+
+@numba.njit(cache=True, inline="always")
+def _horner_abs_row(W, n, x):
+    ax = abs(x)
+    v = abs(W[0, n])
+    for i in range(n - 1, -1, -1):
+        v = v * ax + abs(W[0, i])
+    return v
 
 
 @numba.njit(cache=True)
-def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out, ws):
-    """Ranges (x_i, x_j, x_l) solving the triple's equations; returns how many (≤ 8).
-    ``ws`` is a work array of :data:`WS_SIZE` floats."""
-    e12 = ws[0:7]
-    e23 = ws[7:14]
-    e13 = ws[14:21]
-    coef = ws[21:30]
-    roots = ws[30:39]
-    D = ws[39:120].reshape((9, 9))
-    pts = ws[120:130]
-    newp = ws[130:140]
-    q2 = ws[140:142]
-    q3 = ws[142:144]
-    x = ws[144:147]
-    resid = ws[147:147 + MAX_ROOTS]
+def _polish_store(e12, e23, e13, x1, g2, g3, lb_ij, lb_l, out, n):
+    """Newton-polish the start (x1, g2, g3); if it converges to a solution that passes eq (3.25)
+    and is new, store it as row n of ``out`` (else keep the better polished duplicate); returns
+    the new count."""
+    sc = x1 * x1 + g2 * g2 + g3 * g3
+    y0, y1, y2, res = _solve3(e12, e23, e13, x1, g2, g3)
+    if not (res <= 1e-10 * sc):
+        return n
+    if y0 < lb_ij * (1 - 1e-9) or y1 < lb_ij * (1 - 1e-9) or y2 < lb_l * (1 - 1e-9):
+        return n
+    if y0 <= 0 or y1 <= 0 or y2 <= 0:
+        return n
+    for m in range(n):
+        if abs(out[m, 0] - y0) + abs(out[m, 1] - y1) + abs(out[m, 2] - y2) <= 1e-9 * np.sqrt(sc):
+            if res < out[m, 3]:   # the same solution from another start: keep the better polished one
+                out[m, 0], out[m, 1], out[m, 2], out[m, 3] = y0, y1, y2, res
+            return n
+    if n >= out.shape[0]:
+        return n
+    out[n, 0], out[n, 1], out[n, 2], out[n, 3] = y0, y1, y2, res
+    return n + 1
+
+
+@numba.njit(cache=True)
+def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, out, W):
+    """Ranges (x_i, x_j, x_l) solving the triple's equations into rows of ``out`` (columns 0–2,
+    column 3 the final residual); returns how many (≤ 8). Markers and bearings are 3-tuples;
+    ``W`` is the root finder's (:data:`ROOT_ROWS`, 10) work table."""
     if tmpl == 0:  # 21: i, j on one robot, l on the other
-        _pair(True, ki, bi, kj, bj, e12)
-        _pair(False, kj, bj, kl, bl, e23)
-        _pair(False, ki, bi, kl, bl, e13)
-        dij = ki - kj
-        wij = bi - bj
-        w12 = _dot(wij, wij)
-        d12 = _dot(dij, dij)
+        e12 = _pair(True, ki, bi, kj, bj)
+        e23 = _pair(False, kj, bj, kl, bl)
+        e13 = _pair(False, ki, bi, kl, bl)
+        w12 = e12[6]
+        d12 = -e12[5]
         c = _octic.octic_21(w12, d12, _dot(bj, kl), _dot(kj, bl), _dot(kl, kl),
                             _dot(kj, kj), _dot(bi, kl), _dot(ki, bl), _dot(ki, ki))
         lb_ij = np.sqrt(_dot(kl, kl)) if use_filter else 0.0            # eq (3.25)
         lb_l = np.sqrt(max(_dot(ki, ki), _dot(kj, kj))) if use_filter else 0.0
     else:          # 30: P3P
-        _pair(True, ki, bi, kj, bj, e12)
-        _pair(True, kj, bj, kl, bl, e23)
-        _pair(True, ki, bi, kl, bl, e13)
-        dij = ki - kj
-        djl = kj - kl
-        dil = ki - kl
-        wij = bi - bj
-        wjl = bj - bl
-        wil = bi - bl
-        w12 = _dot(wij, wij)
-        d12 = _dot(dij, dij)
-        c = _octic.octic_30(w12, _dot(wjl, wjl), _dot(wil, wil), d12, _dot(djl, djl), _dot(dil, dil))
+        e12 = _pair(True, ki, bi, kj, bj)
+        e23 = _pair(True, kj, bj, kl, bl)
+        e13 = _pair(True, ki, bi, kl, bl)
+        w12 = e12[6]
+        d12 = -e12[5]
+        c = _octic.octic_30(w12, e23[6], e13[6], d12, -e23[5], -e13[5])
         lb_ij = 0.0
         lb_l = 0.0
-    for k in range(9):
-        coef[k] = c[k]
     # scale-free tolerances: the problem's length scale
     L = np.sqrt(max(abs(e12[5]), abs(e23[5]), abs(e13[5]), 1e-300))
-    # law of sines in the triangle (camera, marker i, marker j): γ_i ≤ ‖k_i − k_j‖ / sin θ_ij;
-    # Fujiwara's bound on the octic's roots when the bearings are (anti)parallel
+    # law of sines in the triangle (camera, marker i, marker j): γ_i ≤ ‖k_i − k_j‖ / sin θ_ij,
+    # attained when the angle at marker j is right — then γ_j is a double root of (3.12a) and
+    # γ_i sits in a cluster of the octic's roots whose computed value can drift past the bound
+    # by ~ε^(1/3), hence the margin; Fujiwara's bound when the bearings are (anti)parallel
     sin2 = w12 * (1.0 - 0.25 * w12)
-    hi = np.sqrt(d12 / sin2) if sin2 > 1e-12 else _root_bound(coef)
-    hi = hi * (1.0 + 1e-7) + 1e-300
+    if sin2 > 1e-12:
+        hi = np.sqrt(d12 / sin2)
+    else:
+        for k in range(9):
+            W[0, k] = c[k]
+        hi = _root_bound(W[0, :9])
+    hi = hi * (1.0 + HI_MARGIN) + 1e-300
     lo = max(lb_ij, 1e-12 * L)
     if tmpl == 0:
-        nr = _real_roots_ws(coef, lo, hi, roots, D, pts, newp, 1e-8)
+        for k in range(9):
+            W[0, k] = c[k]
+        nr = _roots_table(W, 8, lo, hi, TANGENT_TOL)
     else:
         # P3P: the octic has only even powers (γ → −γ solves it too), a quartic in u = γ₁²
-        cu = coef[0:5]
         for k in range(5):
-            cu[k] = c[2 * k]
-        nr = _real_roots_ws(cu, lo * lo, hi * hi, roots, D, pts, newp, 1e-8)
-        for r in range(nr):
-            roots[r] = np.sqrt(roots[r])
+            W[0, k] = c[2 * k]
+        nr = _roots_table(W, 4, lo * lo, hi * hi, TANGENT_TOL)
+    P = 9 if tmpl == 0 else 5        # the row _roots_table leaves the roots in: degree + 1
     n = 0
     for r in range(nr):
-        x1 = roots[r]
+        x1 = W[P, r] if tmpl == 0 else np.sqrt(W[P, r])
         # γ₂ from the equation linking it to γ₁, γ₃ from the one linking γ₃ to γ₁; the pairs
         # that (nearly) satisfy the third equation are polished — near-double roots of the
         # octic can make two pairs almost equally good, so all close ones are tried
-        n2 = _quad_roots(e12[1], e12[2] * x1 + e12[4], e12[0] * x1 * x1 + e12[3] * x1 + e12[5], q2)
-        n3 = _quad_roots(e13[1], e13[2] * x1 + e13[4], e13[0] * x1 * x1 + e13[3] * x1 + e13[5], q3)
+        n2, a0, a1 = _quad_roots(e12[1], e12[2] * x1 + e12[4], e12[0] * x1 * x1 + e12[3] * x1 + e12[5])
+        n3, b0, b1 = _quad_roots(e13[1], e13[2] * x1 + e13[4], e13[0] * x1 * x1 + e13[3] * x1 + e13[5])
         best = np.inf
         for a in range(n2):
+            g2 = a0 if a == 0 else a1
             for b in range(n3):
-                if q2[a] > 0.0 and q3[b] > 0.0:
-                    best = min(best, abs(_ev(e23, q2[a], q3[b])))
+                g3 = b0 if b == 0 else b1
+                if g2 > 0.0 and g3 > 0.0:
+                    best = min(best, abs(_ev(e23, g2, g3)))
         if best == np.inf:
             continue
         for a in range(n2):
+            g2 = a0 if a == 0 else a1
             for b in range(n3):
-                if not (q2[a] > 0.0 and q3[b] > 0.0):
+                g3 = b0 if b == 0 else b1
+                if not (g2 > 0.0 and g3 > 0.0):
                     continue
-                sc = x1 * x1 + q2[a] * q2[a] + q3[b] * q3[b]
-                res = abs(_ev(e23, q2[a], q3[b]))
+                sc = x1 * x1 + g2 * g2 + g3 * g3
+                res = abs(_ev(e23, g2, g3))
                 if res > best and res > 1e-3 * sc:
                     continue
-                x[0], x[1], x[2] = x1, q2[a], q3[b]
-                res = _solve3(e12, e23, e13, x)
-                if not (res <= 1e-10 * sc):
-                    continue
-                if x[0] < lb_ij * (1 - 1e-9) or x[1] < lb_ij * (1 - 1e-9) or x[2] < lb_l * (1 - 1e-9):
-                    continue
-                if x[0] <= 0 or x[1] <= 0 or x[2] <= 0:
-                    continue
-                dup = -1
-                for m in range(n):
-                    if abs(out[m, 0] - x[0]) + abs(out[m, 1] - x[1]) + abs(out[m, 2] - x[2]) <= 1e-9 * np.sqrt(sc):
-                        dup = m
-                if dup >= 0:   # the same solution from another start: keep the better polished one
-                    if res < resid[dup]:
-                        out[dup, 0], out[dup, 1], out[dup, 2] = x[0], x[1], x[2]
-                        resid[dup] = res
-                    continue
-                if n >= out.shape[0]:
-                    continue
-                out[n, 0], out[n, 1], out[n, 2] = x[0], x[1], x[2]
-                resid[n] = res
-                n += 1
+                n = _polish_store(e12, e23, e13, x1, g2, g3, lb_ij, lb_l, out, n)
+    # a solution at the law-of-sines bound of a same-side pair (a right angle at the second
+    # marker: that marker's range is a double root of its quadratic) sits in a cluster of the
+    # octic's roots, which rounding can turn complex; when f(bound) is that small, start Newton
+    # from the bound itself (the three-equation system is regular there)
+    for pair in range(2 if tmpl == 1 else 1):
+        e = e12 if pair == 0 else e13
+        s2 = e[6] * (1.0 - 0.25 * e[6])
+        if not s2 > 1e-12:
+            continue
+        xb = np.sqrt(-e[5] / s2)
+        ub = xb if tmpl == 0 else xb * xb
+        deg = 8 if tmpl == 0 else 4
+        if abs(_horner_row(W, deg, ub)) > BOUND_TOL * _horner_abs_row(W, deg, ub):
+            continue
+        gb = xb * (1.0 - 0.5 * e[6])            # the double root: the foot of the perpendicular
+        other = e13 if pair == 0 else e12
+        no, c0, c1 = _quad_roots(other[1], other[2] * xb + other[4], other[0] * xb * xb + other[3] * xb + other[5])
+        for b in range(no):
+            g = c0 if b == 0 else c1
+            if g > 0.0:
+                n = _polish_store(e12, e23, e13, xb, gb if pair == 0 else g, g if pair == 0 else gb, lb_ij, lb_l,
+                                  out, n)
     return n
 
 
 @numba.njit(cache=True)
-def _error37(R, t, kk, uv, on_q, Kp, Kq):
-    """Eq (3.7): Σ squared pixel residuals over all markers; inf when a marker falls behind
-    the camera that sees it."""
+def _error37(R, t, kk, uv, n_q, Kp, Kq):
+    """Eq (3.7) for R (row-major 9-tuple), t (3-tuple): Σ squared pixel residuals over all markers
+    (the first n_q on q, seen by p; the rest on p, seen by q); inf when a marker falls behind the
+    camera that sees it. Kp, Kq are (fx, skew, cx, fy, cy)."""
     err = 0.0
     for m in range(kk.shape[0]):
-        k = kk[m]
-        if on_q[m]:   # seen by p at Rᵀ(q − t)
-            d0, d1, d2 = k[0] - t[0], k[1] - t[1], k[2] - t[2]
-            x0 = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
-            x1 = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
-            x2 = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+        k0, k1, k2 = kk[m, 0], kk[m, 1], kk[m, 2]
+        if m < n_q:   # seen by p at Rᵀ(q − t)
+            d0, d1, d2 = k0 - t[0], k1 - t[1], k2 - t[2]
+            x0 = R[0] * d0 + R[3] * d1 + R[6] * d2
+            x1 = R[1] * d0 + R[4] * d1 + R[7] * d2
+            x2 = R[2] * d0 + R[5] * d1 + R[8] * d2
             K = Kp
         else:         # seen by q at R p + t
-            x0 = R[0, 0] * k[0] + R[0, 1] * k[1] + R[0, 2] * k[2] + t[0]
-            x1 = R[1, 0] * k[0] + R[1, 1] * k[1] + R[1, 2] * k[2] + t[1]
-            x2 = R[2, 0] * k[0] + R[2, 1] * k[1] + R[2, 2] * k[2] + t[2]
+            x0 = R[0] * k0 + R[1] * k1 + R[2] * k2 + t[0]
+            x1 = R[3] * k0 + R[4] * k1 + R[5] * k2 + t[1]
+            x2 = R[6] * k0 + R[7] * k1 + R[8] * k2 + t[2]
             K = Kq
         if not x2 > 0.0:
             return np.inf
-        u = (K[0, 0] * x0 + K[0, 1] * x1 + K[0, 2] * x2) / x2
-        v = (K[1, 1] * x1 + K[1, 2] * x2) / x2
+        iz = 1.0 / x2
+        u = (K[0] * x0 + K[1] * x1) * iz + K[2]
+        v = K[3] * x1 * iz + K[4]
         err += (u - uv[m, 0]) ** 2 + (v - uv[m, 1]) ** 2
     return err
 
 
 @numba.njit(cache=True)
-def _solve_one_ws(kk, bb, uv, on_q, tri, Kp, Kq, use_filter, Rout, tout, eout, ws, ranges, mats):
-    """All candidates of one problem, sorted by eq (3.7), duplicates removed; returns count.
-    ``ws``, ``ranges``, ``mats`` are work arrays (see :func:`_solve_batch_kernel`)."""
-    P, Q, R, T = mats[0], mats[1], mats[2], mats[3]
-    t = T[0]
-    aws = mats[4:8]
+def _solve_one(kk, bb, uv, n_q, tri, Kp, Kq, use_filter, Rout, tout, eout, i, W, ranges):
+    """All candidates of problem i into Rout[i], tout[i], eout[i], sorted by eq (3.7), duplicates
+    removed; returns the count. ``W``, ``ranges`` are work arrays (see :func:`_solve_batch_kernel`)."""
+    M = eout.shape[1]
     n = 0
     scale = 0.0
     for m in range(kk.shape[0]):
-        scale = max(scale, np.sqrt(_dot(kk[m], kk[m])))
+        scale = max(scale, np.sqrt(kk[m, 0] ** 2 + kk[m, 1] ** 2 + kk[m, 2] ** 2))
     for r in range(tri.shape[0]):
-        tmpl, i, j, l = tri[r, 0], tri[r, 1], tri[r, 2], tri[r, 3]
-        nr = _triple_ranges(tmpl, kk[i], bb[i], kk[j], bb[j], kk[l], bb[l], use_filter, ranges, ws)
+        tmpl, i1, i2, i3 = tri[r, 0], tri[r, 1], tri[r, 2], tri[r, 3]
+        k1, k2, k3 = _row(kk, i1), _row(kk, i2), _row(kk, i3)
+        b1, b2, b3 = _row(bb, i1), _row(bb, i2), _row(bb, i3)
+        nr = _triple_ranges(tmpl, k1, b1, k2, b2, k3, b3, use_filter, ranges, W)
         for s in range(nr):
-            idx = (i, j, l)
-            for a in range(3):
-                m = idx[a]
-                for c in range(3):
-                    if on_q[m]:      # in {p}: range · bearing; in {q}: known
-                        P[a, c] = ranges[s, a] * bb[m, c]
-                        Q[a, c] = kk[m, c]
-                    else:            # in {p}: known; in {q}: range · bearing
-                        P[a, c] = kk[m, c]
-                        Q[a, c] = ranges[s, a] * bb[m, c]
-            if _arun3(P, Q, R, t, aws) < 1e-10:   # collinear reconstruction: rotation undetermined
+            g1, g2, g3 = ranges[s, 0], ranges[s, 1], ranges[s, 2]
+            # the three markers in {p} and in {q}: known in their own frame, range · bearing in the other
+            p1 = (g1 * b1[0], g1 * b1[1], g1 * b1[2]) if i1 < n_q else k1
+            p2 = (g2 * b2[0], g2 * b2[1], g2 * b2[2]) if i2 < n_q else k2
+            p3 = (g3 * b3[0], g3 * b3[1], g3 * b3[2]) if i3 < n_q else k3
+            q1 = k1 if i1 < n_q else (g1 * b1[0], g1 * b1[1], g1 * b1[2])
+            q2 = k2 if i2 < n_q else (g2 * b2[0], g2 * b2[1], g2 * b2[2])
+            q3 = k3 if i3 < n_q else (g3 * b3[0], g3 * b3[1], g3 * b3[2])
+            R, t, measure = _arun3_t(p1, p2, p3, q1, q2, q3)
+            if measure < 1e-10:   # collinear reconstruction: rotation undetermined
                 continue
-            err = _error37(R, t, kk, uv, on_q, Kp, Kq)
+            err = _error37(R, t, kk, uv, n_q, Kp, Kq)
             if not np.isfinite(err):
                 continue
             # duplicate of a kept candidate (same pose from another triple)?
             dup = -1
             for c in range(n):
-                d = 0.0
+                d = abs(tout[i, c, 0] - t[0]) + abs(tout[i, c, 1] - t[1]) + abs(tout[i, c, 2] - t[2])
                 for a in range(3):
-                    d += abs(tout[c, a] - t[a])
                     for b in range(3):
-                        d += scale * abs(Rout[c, a, b] - R[a, b])
+                        d += scale * abs(Rout[i, c, a, b] - R[3 * a + b])
                 if d <= 1e-7 * (scale + 1e-300):
                     dup = c
                     break
-            if dup >= 0:
-                if err < eout[dup]:
-                    eout[dup] = err
-                    Rout[dup] = R
-                    tout[dup] = t
+            slot = dup if dup >= 0 else n
+            if dup >= 0 and not err < eout[i, dup]:
                 continue
-            if n < eout.shape[0]:
-                Rout[n] = R
-                tout[n] = t
-                eout[n] = err
+            if slot >= M:
+                continue
+            eout[i, slot] = err
+            for a in range(3):
+                tout[i, slot, a] = t[a]
+                for b in range(3):
+                    Rout[i, slot, a, b] = R[3 * a + b]
+            if dup < 0:
                 n += 1
-    # insertion sort by error
+    # insertion sort by error (adjacent swaps: no temporaries)
     for a in range(1, n):
-        e = eout[a]
-        Ra = Rout[a].copy()
-        ta = tout[a].copy()
-        b = a - 1
-        while b >= 0 and eout[b] > e:
-            eout[b + 1] = eout[b]
-            Rout[b + 1] = Rout[b]
-            tout[b + 1] = tout[b]
+        b = a
+        while b > 0 and eout[i, b - 1] > eout[i, b]:
+            eout[i, b - 1], eout[i, b] = eout[i, b], eout[i, b - 1]
+            for u in range(3):
+                tout[i, b - 1, u], tout[i, b, u] = tout[i, b, u], tout[i, b - 1, u]
+                for v in range(3):
+                    Rout[i, b - 1, u, v], Rout[i, b, u, v] = Rout[i, b, u, v], Rout[i, b - 1, u, v]
             b -= 1
-        eout[b + 1] = e
-        Rout[b + 1] = Ra
-        tout[b + 1] = ta
     return n
 
 
-@numba.njit(cache=True)
-def _bearing(K, u, v, out):
-    """Eq (3.8): the unit vector K⁻¹[u, v, 1]ᵀ / ‖·‖ (K upper triangular)."""
-    y = (v - K[1, 2]) / K[1, 1]
-    x = (u - K[0, 2] - K[0, 1] * y) / K[0, 0]
-    n = np.sqrt(x * x + y * y + 1.0)
-    out[0], out[1], out[2] = x / n, y / n, 1.0 / n
+@numba.njit(cache=True, inline="always")
+def _bearing(K, u, v):
+    """Eq (3.8): the unit vector K⁻¹[u, v, 1]ᵀ / ‖·‖ (K as (fx, skew, cx, fy, cy))."""
+    y = (v - K[4]) / K[3]
+    x = (u - K[2] - K[1] * y) / K[0]
+    inv = 1.0 / np.sqrt(x * x + y * y + 1.0)
+    return x * inv, y * inv, inv
 
 
 @numba.njit(cache=True)
 def _degenerate(kk, bb, n_q):
-    """0, or 1 when two markers of one robot coincide, 2 when two of one camera's bearings do."""
+    """0, or 1 when two markers of one robot coincide, 2 when two of one camera's bearings do,
+    3 / 4 when all markers are on q / p and collinear."""
     n = kk.shape[0]
     scale = 0.0
     for m in range(n):
@@ -440,46 +494,73 @@ def _degenerate(kk, bb, n_q):
                 return 1
             if w <= 1e-14:
                 return 2
+    if n >= 3 and (n_q == 0 or n_q == n) and _collinear(kk):
+        return 3 if n_q == n else 4
     return 0
+
+
+@numba.njit(cache=True)
+def _collinear(kk):
+    """All points on one line (to 1e-9 of their extent): P3P's rotation about it is undetermined."""
+    n = kk.shape[0]
+    c0 = c1 = c2 = 0.0
+    for m in range(n):
+        c0 += kk[m, 0] / n
+        c1 += kk[m, 1] / n
+        c2 += kk[m, 2] / n
+    far, u0, u1, u2 = 0.0, 0.0, 0.0, 0.0
+    for m in range(n):
+        d0, d1, d2 = kk[m, 0] - c0, kk[m, 1] - c1, kk[m, 2] - c2
+        r = d0 * d0 + d1 * d1 + d2 * d2
+        if r > far:
+            far, u0, u1, u2 = r, d0, d1, d2
+    if far == 0.0:
+        return True
+    far = np.sqrt(far)
+    u0, u1, u2 = u0 / far, u1 / far, u2 / far
+    for m in range(n):
+        d0, d1, d2 = kk[m, 0] - c0, kk[m, 1] - c1, kk[m, 2] - c2
+        a = d0 * u0 + d1 * u1 + d2 * u2
+        e0, e1, e2 = d0 - a * u0, d1 - a * u1, d2 - a * u2
+        if e0 * e0 + e1 * e1 + e2 * e2 > (1e-9 * far) ** 2:
+            return False
+    return True
 
 
 @numba.njit(cache=True)
 def _solve_batch_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout, tout, eout, count):
     """Bearings (eq 3.8), degeneracy check and all candidates for every problem. Leading axes of
-    length 1 broadcast. count[i] = −1 / −2 flags degenerate problem i (see :func:`_degenerate`)."""
+    length 1 broadcast. count[i] = −code flags degenerate problem i (see :func:`_degenerate`)."""
     N = count.shape[0]
     n_q, n_p = pts_q.shape[1], pts_p.shape[1]
     n = n_q + n_p
     kk = np.empty((n, 3))
     bb = np.empty((n, 3))
     uv = np.empty((n, 2))
-    on_q = np.empty(n, dtype=np.bool_)
-    for m in range(n):
-        on_q[m] = m < n_q
-    ws = np.empty(WS_SIZE)
-    ranges = np.empty((MAX_ROOTS, 3))
-    mats = np.empty((8, 3, 3))
+    W = np.empty((ROOT_ROWS, 10))
+    ranges = np.empty((MAX_ROOTS, 4))
     M = eout.shape[1]
     for i in range(N):
         iq = i if pts_q.shape[0] > 1 else 0
         ip = i if pts_p.shape[0] > 1 else 0
         iu = i if uv_p.shape[0] > 1 else 0
         iv = i if uv_q.shape[0] > 1 else 0
-        Kpi = Kp[i if Kp.shape[0] > 1 else 0]
-        Kqi = Kq[i if Kq.shape[0] > 1 else 0]
+        ikp = i if Kp.shape[0] > 1 else 0
+        ikq = i if Kq.shape[0] > 1 else 0
+        Kpi = (Kp[ikp, 0, 0], Kp[ikp, 0, 1], Kp[ikp, 0, 2], Kp[ikp, 1, 1], Kp[ikp, 1, 2])
+        Kqi = (Kq[ikq, 0, 0], Kq[ikq, 0, 1], Kq[ikq, 0, 2], Kq[ikq, 1, 1], Kq[ikq, 1, 2])
         for m in range(n_q):
             for c in range(3):
                 kk[m, c] = pts_q[iq, m, c]
             uv[m, 0], uv[m, 1] = uv_p[iu, m, 0], uv_p[iu, m, 1]
-            _bearing(Kpi, uv[m, 0], uv[m, 1], bb[m])
+            bb[m, 0], bb[m, 1], bb[m, 2] = _bearing(Kpi, uv[m, 0], uv[m, 1])
         for m in range(n_p):
             for c in range(3):
                 kk[n_q + m, c] = pts_p[ip, m, c]
             uv[n_q + m, 0], uv[n_q + m, 1] = uv_q[iv, m, 0], uv_q[iv, m, 1]
-            _bearing(Kqi, uv[n_q + m, 0], uv[n_q + m, 1], bb[n_q + m])
+            bb[n_q + m, 0], bb[n_q + m, 1], bb[n_q + m, 2] = _bearing(Kqi, uv[n_q + m, 0], uv[n_q + m, 1])
         bad = _degenerate(kk, bb, n_q)
-        k = -bad if bad else _solve_one_ws(kk, bb, uv, on_q, tri, Kpi, Kqi, use_filter, Rout[i], tout[i], eout[i],
-                                           ws, ranges, mats)
+        k = -bad if bad else _solve_one(kk, bb, uv, n_q, tri, Kpi, Kqi, use_filter, Rout, tout, eout, i, W, ranges)
         count[i] = k
         for j in range(max(k, 0), M):
             eout[i, j] = np.inf
@@ -492,7 +573,9 @@ def _solve_batch_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout,
 # ----------------------------------------------------------------------------------------------
 # validation and public entry points
 
-_DEGENERATE = {1: "two markers of one robot coincide", 2: "two markers project to the same pixel (coincident bearings)"}
+_DEGENERATE = {1: "two markers of one robot coincide", 2: "two markers project to the same pixel (coincident bearings)",
+               3: "pts_q: the markers are collinear, the pose about their line is undetermined",
+               4: "pts_p: the markers are collinear, the pose about their line is undetermined"}
 
 
 def _points(a, name, batch):
@@ -520,15 +603,6 @@ def _intrinsics(K, name, batch):
     return check_intrinsics(K, name)
 
 
-def _check_not_collinear(pts, name):
-    if pts.shape[-2] < 3:
-        return
-    c = pts - pts.mean(-2, keepdims=True)
-    s = np.linalg.svd(c, compute_uv=False)
-    if np.any(s[..., 1] <= 1e-9 * s[..., 0]):
-        raise ValueError(f"{name}: the markers are collinear, the pose about their line is undetermined")
-
-
 def _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch):
     pts_q = _points(pts_q, "pts_q", batch)
     pts_p = _points(pts_p, "pts_p", batch)
@@ -539,10 +613,7 @@ def _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch):
     K_q = _intrinsics(K_q, "K_q", batch)
     if n_q + n_p < 3:
         raise ValueError(f"need at least 3 markers in all (n_q + n_p), got {n_q} + {n_p}")
-    if n_p == 0:
-        _check_not_collinear(pts_q, "pts_q")
-    if n_q == 0:
-        _check_not_collinear(pts_p, "pts_p")
+    # collinear markers of a one-sided split (P3P) are flagged by the compiled _degenerate
     return pts_q, pts_p, uv_p, uv_q, K_p, K_q
 
 
@@ -697,9 +768,10 @@ def reprojection_error(R, t, pts_q, pts_p, uv_p, uv_q, K_p, K_q) -> float:
     """Eq (3.7) for a pose: Σ‖p̄ᵢ − π(K_p Rᵀ(qᵢ − t))‖² + Σ‖q̄ᵢ − π(K_q (R pᵢ + t))‖² (pixels²)."""
     kk = np.ascontiguousarray(np.concatenate([np.asarray(pts_q, float), np.asarray(pts_p, float)]))
     uv = np.ascontiguousarray(np.concatenate([np.asarray(uv_p, float), np.asarray(uv_q, float)]))
-    on_q = np.arange(len(kk)) < len(pts_q)
-    return float(_error37(np.ascontiguousarray(R, float), np.ascontiguousarray(t, float), kk, uv, on_q,
-                          check_intrinsics(K_p), check_intrinsics(K_q)))
+    Kp, Kq = check_intrinsics(K_p), check_intrinsics(K_q)
+    return float(_error37(tuple(np.asarray(R, float).ravel()), tuple(np.asarray(t, float).ravel()), kk, uv, len(pts_q),
+                          (Kp[0, 0], Kp[0, 1], Kp[0, 2], Kp[1, 1], Kp[1, 2]),
+                          (Kq[0, 0], Kq[0, 1], Kq[0, 2], Kq[1, 1], Kq[1, 2])))
 
 
 def _residuals(x, pts_q, pts_p, uv_p, uv_q, K_p, K_q):
