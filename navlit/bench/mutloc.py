@@ -124,30 +124,51 @@ def essential_accuracy(n_rigs: int, seed: int = 0, splits=((2, 3), (3, 2), (1, 4
     return "\n".join(lines)
 
 
-def essential_vs_triples(n_rigs: int, sigma: float = 1.0, seed: int = 0, splits=((2, 3), (3, 2), (1, 4), (3, 3), (4, 4))):
-    """Markdown table: rotation (°) and translation (cm) error, mean and median over ``n_rigs``
-    rigs per split with Gaussian pixel noise ``sigma``, of :func:`navlit.mutloc.solve` with
-    ``method="triples"``, ``"essential"`` (eq 3.30 alone) and ``"auto"`` (both pooled)."""
+METHODS_5PLUS = ("triples", "essential", "auto")
+
+
+def essential_vs_triples(n_rigs: int, sigma: float = 1.0, seed: int = 0,
+                         splits=((2, 3), (3, 2), (1, 4), (3, 3), (4, 4))) -> dict:
+    """Rotation (°) and translation (cm) errors over ``n_rigs`` rigs per split with Gaussian pixel
+    noise ``sigma``, of :func:`navlit.mutloc.solve` with ``method="triples"``, ``"essential"``
+    (eq 3.30 alone) and ``"auto"`` (both pooled, the default): ``{split: {method: {"rot": [...],
+    "trans": [...]}}}``, the same rigs and noise for every method."""
     rng = np.random.default_rng(seed)
-    methods = ("triples", "essential", "auto")
-    lines = ["| split | " + " | ".join(f"{m}: rot mean / median" for m in methods) + " | "
-             + " | ".join(f"{m}: trans mean / median" for m in methods) + " |", "|---" * 7 + "|"]
+    out = {}
     for n_q, n_p in splits:
-        e = {m: [] for m in methods}
+        e = {m: {"rot": [], "trans": []} for m in METHODS_5PLUS}
         for _ in range(n_rigs):
             g = M.random_rig(rng, n_q, n_p)
             uv_p = g.uv_p + rng.normal(scale=sigma, size=g.uv_p.shape)
             uv_q = g.uv_q + rng.normal(scale=sigma, size=g.uv_q.shape)
-            for m in methods:
+            for m in METHODS_5PLUS:
                 try:
                     c = M.solve(g.pts_q, g.pts_p, uv_p, uv_q, g.K_p, g.K_q, method=m)[0]
-                    e[m].append((M.rotation_error_deg(g.R, c.R), 100 * M.translation_error(g.t, c.t)))
+                    r, t = M.rotation_error_deg(g.R, c.R), 100 * M.translation_error(g.t, c.t)
                 except M.NoValidRootError:
-                    e[m].append((np.nan, np.nan))
-        a = {m: np.array(v) for m, v in e.items()}
-        cells = [f"{np.nanmean(a[m][:, k]):.2f} / {np.nanmedian(a[m][:, k]):.2f}" for k in (0, 1) for m in methods]
-        lines.append(f"| {M.split_name(n_q, n_p)} | " + " | ".join(cells) + " |")
+                    r, t = np.nan, np.nan
+                e[m]["rot"].append(float(r))
+                e[m]["trans"].append(float(t))
+        out[M.split_name(n_q, n_p)] = e
+    return out
+
+
+def essential_table(res: dict) -> str:
+    """Markdown table of :func:`essential_vs_triples`: mean / median per split and method."""
+    head = (["split"] + [f"{m}: rotation (°)" for m in METHODS_5PLUS] + [f"{m}: translation (cm)" for m in METHODS_5PLUS])
+    lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for split, e in res.items():
+        cells = [f"{np.nanmean(e[m][k]):.2f} / {np.nanmedian(e[m][k]):.2f}" for k in ("rot", "trans") for m in METHODS_5PLUS]
+        lines.append(f"| {split} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def pooled_ratio(res: dict, method: str, key: str = "rot") -> float:
+    """Mean error of ``method`` over all splits of :func:`essential_vs_triples`, relative to the
+    triples' mean on the same rigs."""
+    a = np.concatenate([e[method][key] for e in res.values()])
+    b = np.concatenate([e["triples"][key] for e in res.values()])
+    return float(np.nanmean(a) / np.nanmean(b))
 
 
 def markdown(rows, metrics=None) -> str:

@@ -42,7 +42,7 @@ from .model import AXIS_SCALE, K_OCC, ZETA_HALF_WIDTH, reflection_constant
 from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, detect, frame_pair
 
 __all__ = ["EnergyConfig", "TERMS", "Window", "Layout", "make_window", "initialise", "unpack", "energy",
-           "energy_terms", "metropolis_hastings", "lbfgs", "point_cloud_fit", "localization_errors",
+           "energy_terms", "metropolis_hastings", "lbfgs", "hessian_diagonal", "point_cloud_fit", "localization_errors",
            "state_to_numpy"]
 
 #: the energy combinations of Table 4.3: (occlusion in E_track, occlusion in E_detect)
@@ -70,6 +70,9 @@ class EnergyConfig:
     n_depth: int = 16  # reflection nodes per (point, car)
     detect_form: str = "inverse"  # "inverse": 1/S' as eq (4.19); "nll": -ln S' 
     axis_scale: float = AXIS_SCALE
+    track_norm: str = "background"  # "background": Σ∫aρ + (1 - Σ∫a)⁺ ρ_bg; "assoc": a normalised over cars + background
+    bg_mass: float = 0.05  # weight of the background hypothesis in the "assoc" normalisation
+    sigma_track_px: float = float(np.sqrt(0.5))  # E_track in units of 2σ² px²; 1/√2 is the thesis' exp(-E) of eq (4.12)
 
     def with_terms(self, name: str) -> "EnergyConfig":
         occ_t, occ_d = TERMS[name]
@@ -463,7 +466,10 @@ def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
     n_pts = T_["prev"].shape[0]
     mass = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, aw.sum(-1))
     cost = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, (aw * rho).sum(-1))
-    return (cost + torch.relu(1.0 - mass) * cfg.rho_bg).sum()
+    unit = 2.0 * cfg.sigma_track_px ** 2
+    if cfg.track_norm == "assoc":
+        return ((cost + cfg.bg_mass * cfg.rho_bg) / (mass + cfg.bg_mass)).sum() / unit
+    return (cost + torch.relu(1.0 - mass) * cfg.rho_bg).sum() / unit
 
 
 def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
@@ -562,27 +568,64 @@ def metropolis_hastings(win: Window, layout: Layout, theta0, cfg: EnergyConfig =
     return best, np.array(trace)
 
 
+def hessian_diagonal(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig(), eps: float = 1e-4):
+    """Diagonal of the energy's Hessian at ``theta`` by central differences of the autograd
+    gradient, colouring the unknowns so that one difference serves every car: the ``k``-th unknown
+    of every car's block is perturbed at once (cars interact only through occlusion, so the
+    cross terms are small). ``2 × (largest block)`` gradient evaluations. Returns (n,) numpy."""
+    th0 = np.asarray(theta, float)
+    blocks = layout.blocks()
+    width = max(len(b) for b in blocks)
+
+    def grad(x):
+        t = torch.tensor(x, requires_grad=True)
+        g, = torch.autograd.grad(energy(t, win, layout, cfg), t)
+        return g.numpy()
+
+    h = np.zeros_like(th0)
+    for k in range(width):
+        idx = np.array([b[k] for b in blocks if len(b) > k], np.int64)
+        v = np.zeros_like(th0)
+        v[idx] = eps
+        h[idx] = ((grad(th0 + v) - grad(th0 - v)) / (2 * eps))[idx]
+    return h
+
+
 def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), max_iter: int = 200,
-          target: float | None = None, history: int = 20, log_energy: bool = False):
+          target: float | None = None, history: int = 20, log_energy: bool = False, precondition: bool = False,
+          min_curvature: float = 1.0):
     """L-BFGS (strong-Wolfe line search, ``torch.optim.LBFGS``) on the same energy, gradients by
     autograd. Stops at ``max_iter`` or once the energy is at most ``target``. Returns the state and
-    the trace ``(seconds, best energy)`` per energy evaluation.
+    the trace ``(seconds, best energy)`` per energy evaluation (preconditioning included).
+
+    ``precondition=True`` runs L-BFGS in the variables ``φ = √h (θ - θ0)``, ``h`` the Hessian
+    diagonal at the start (:func:`hessian_diagonal`, absolute values floored at
+    ``min_curvature``): a near car seen by hundreds of tracks and a far one seen by ten differ in
+    curvature by four orders of magnitude, and without the rescaling L-BFGS moves only the stiff ones.
 
     ``log_energy=True`` minimises ``ln E`` instead: the same minimisers, but a better-conditioned
-    function where ``1/S'`` (eq 4.19) makes ``E`` span many orders of magnitude; the trace still
-    records ``E``."""
-    theta = torch.tensor(np.asarray(theta0, float), requires_grad=True)
-    opt = torch.optim.LBFGS([theta], lr=1.0, max_iter=int(max_iter), history_size=history,
-                            line_search_fn="strong_wolfe", tolerance_grad=1e-9, tolerance_change=1e-12)
+    function where ``E`` spans many orders of magnitude (the ``1/S'`` form of eq 4.19); the trace
+    still records ``E``."""
+    th_start = np.asarray(theta0, float)
     t0 = time.perf_counter()
     trace = []
-    best = [np.inf, theta.detach().numpy().copy()]
+    best = [np.inf, th_start.copy()]
+    if precondition:
+        h = hessian_diagonal(th_start, win, layout, cfg)
+        scale = torch.as_tensor(1.0 / np.sqrt(np.maximum(np.abs(h), min_curvature)))
+    else:
+        scale = torch.ones(len(th_start), dtype=torch.float64)
+    base = torch.as_tensor(th_start)
+    phi = torch.zeros(len(th_start), dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([phi], lr=1.0, max_iter=int(max_iter), history_size=history,
+                            line_search_fn="strong_wolfe", tolerance_grad=1e-9, tolerance_change=1e-12)
 
     class _Reached(Exception):
         pass
 
     def closure():
         opt.zero_grad()
+        theta = base + scale * phi
         e = energy(theta, win, layout, cfg)
         obj = torch.log(e) if log_energy else e
         obj.backward()
