@@ -250,6 +250,27 @@ def test_cast_rays_matches_a_marching_reference(rng):
     assert raycast.cast_rays(world, starts[:3], ang[:3], 5.0).shape == (3,)  # serial path too
 
 
+def test_parallel_cast_equals_the_serial_kernel_bit_for_bit(rng, monkeypatch):
+    world = worlds.procedural_cave((6.0, 6.0), resolution=0.1, seed=2)
+    world = type(world)(occupied=world.occupied.copy(), resolution=world.resolution, origin=world.origin)
+    world.occupied[:, -1] = False  # an open side: rays leave the grid there
+    free = np.argwhere(~world.occupied)
+    n = 3000
+    c = free[rng.integers(len(free), size=n)]
+    frac = rng.random((n, 2))
+    frac[: n // 4] = 0.0  # starts on cell corners
+    starts = np.c_[world.origin[0] + (c[:, 1] + frac[:, 0]) * 0.1, world.origin[1] + (c[:, 0] + frac[:, 1]) * 0.1]
+    ang = rng.uniform(-np.pi, np.pi, n)
+    ang[::7] = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2, np.pi / 4], size=ang[::7].size)  # axis-aligned too
+    serial = raycast.cast_rays(world, starts, ang, 5.0)
+    monkeypatch.setattr(raycast, "PARALLEL_MIN_RAYS", 1)
+    parallel = raycast.cast_rays(world, starts, ang, 5.0)
+    np.testing.assert_array_equal(parallel, serial)
+    ok = (ang % (np.pi / 4) != 0) & (frac > 0).all(axis=1)  # the marching reference is ambiguous on grid lines
+    ref = raycast.cast_rays_reference(world, starts[ok][:300], ang[ok][:300], 5.0, step=1e-3)
+    assert np.abs(parallel[ok][:300] - ref).max() <= 1e-3 * 0.1 + 1e-12
+
+
 def test_simulator_stays_in_free_space_and_is_seeded():
     world = worlds.procedural_cave((10.0, 10.0), resolution=0.05, seed=5)
     wander = simulate.Wander()

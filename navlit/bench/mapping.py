@@ -17,6 +17,7 @@ import os
 import time
 import types
 
+import numba
 import numpy as np
 
 from . import timeit
@@ -108,10 +109,28 @@ def run(quick: bool = False) -> list[dict]:
     grid018 = coarsen(problem.world, 0.18)
     starts = np.repeat(log.poses[:, :2], log.angles.size, axis=0)
     ang = (log.poses[:, 2:3] + log.angles[None]).ravel()
-    t_cast = timeit(lambda: raycast.cast_rays(grid018, starts, ang, 8.0), min_time=0.5)
-    rows.append({"metric": "raycast_rays_per_s", "value": starts.shape[0] / t_cast, "unit": "rays/s",
-                 "note": f"{starts.shape[0]} rays, 0.18 m cells, 8 m, first hit, 2 threads, wall clock "
-                         f"(shared machine)", "load_avg": load0})
+    n_rays = starts.shape[0]
+    raycast.cast_rays(grid018, starts, ang, 8.0)  # compile / load the cache
+    walls, cpus, loads = [], [], []
+    for _ in range(3 if quick else 5):  # repeated: the machine is shared (median, and the best)
+        loads.append(os.getloadavg()[0])
+        n_calls = 0
+        w, c = time.perf_counter(), time.process_time()
+        while n_calls < 3 or time.perf_counter() - w < 0.5:
+            ranges = raycast.cast_rays(grid018, starts, ang, 8.0)
+            n_calls += 1
+        walls.append(n_calls * n_rays / (time.perf_counter() - w))
+        cpus.append(n_calls * n_rays / (time.process_time() - c))
+    threads = numba.get_num_threads()
+    rows.append({"metric": "raycast_rays_per_s", "value": float(np.median(walls)), "unit": "rays/s",
+                 "samples": walls, "load_avg": float(np.median(loads)), "load_avgs": loads,
+                 "note": f"cast_rays on {n_rays} rays, 0.18 m cells, 8 m, first hit, {threads} threads (numba's "
+                         f"default), wall clock, median of {len(walls)} (best {max(walls):.3g}); shared machine: "
+                         f"load avg (1 min) {min(loads):.1f}-{max(loads):.1f} on 2 cores"})
+    rows.append({"metric": "raycast_rays_per_cpu_s", "value": float(np.median(cpus)), "unit": "rays/CPU-s",
+                 "samples": cpus,
+                 "note": f"the same calls per CPU second of the process (all threads; mean range "
+                         f"{ranges.mean():.2f} m), median (best {max(cpus):.3g})"})
     u0, v0, a0, _, res = raycast.ray_geometry(grid018, starts, ang)
     out = np.empty(u0.shape[0])
     occ = np.ascontiguousarray(grid018.occupied)
@@ -119,8 +138,9 @@ def run(quick: bool = False) -> list[dict]:
     c = time.process_time()
     for _ in range(3):
         raycast._cast_kernel_serial(occ, u0, v0, a0, 8.0 / res, out)
-    rows.append({"metric": "raycast_rays_per_cpu_s", "value": 3 * u0.shape[0] / (time.process_time() - c),
-                 "unit": "rays/CPU-s", "note": f"same rays, 1 thread (mean range {out.mean() * res:.2f} m)"})
+    rows.append({"metric": "raycast_plain_loop_rays_per_cpu_s", "value": 3 * n_rays / (time.process_time() - c),
+                 "unit": "rays/CPU-s", "note": "the plain one-thread loop (bounds-checked DDA, branchy start-up) "
+                                               "that cast_rays uses below PARALLEL_MIN_RAYS rays"})
     lengths = np.minimum(log.ranges.ravel(), 8.0)
     t_trace = timeit(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5)
     rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace, "unit": "rays/s",

@@ -94,16 +94,73 @@ def _trace_one(rows, cols, u0, v0, dx, dy, tend, out_cells, out_mid, k0, write):
 
 
 # ------------------------------------------------------------------------- many rays
-@numba.njit(cache=True, parallel=True)
-def _cast_kernel(occ, u0, v0, ang, tmax, out):
-    for r in numba.prange(u0.shape[0]):
-        out[r] = _cast_one(occ, u0[r], v0[r], np.cos(ang[r]), np.sin(ang[r]), tmax)
-
-
 @numba.njit(cache=True)
 def _cast_kernel_serial(occ, u0, v0, ang, tmax, out):
+    """The plain loop over rays (one thread); :func:`cast_rays` uses it for small batches."""
     for r in range(u0.shape[0]):
         out[r] = _cast_one(occ, u0[r], v0[r], np.cos(ang[r]), np.sin(ang[r]), tmax)
+
+
+_BIG = 1e300  # "never": a crossing parameter for rays parallel to an axis (finite, unlike inf)
+_BLOCK = 256  # rays per block: directions first (libm calls), then the traversals (no calls)
+
+
+@numba.njit(cache=True, inline="always")
+def _cast_padded(code, cols, u0, v0, dx, dy, tmax):
+    """:func:`_cast_one` on the padded code grid (see :func:`_padded_codes`): the same arithmetic,
+    so the same result to the last bit, with no bounds checks (the border cells stop the ray) and
+    with the start-up's sign tests written as selects (they are unpredictable branches)."""
+    j = np.floor(u0)
+    i = np.floor(v0)
+    adx = abs(dx)
+    ady = abs(dy)
+    nj = (j + 1.0 - u0) if dx > 0.0 else (u0 - j)
+    ni = (i + 1.0 - v0) if dy > 0.0 else (v0 - i)
+    tdj = 1.0 / adx if adx > 0.0 else _BIG
+    tdi = 1.0 / ady if ady > 0.0 else _BIG
+    tmj = nj / adx if adx > 0.0 else _BIG
+    tmi = ni / ady if ady > 0.0 else _BIG
+    sj = 1 if dx > 0.0 else -1
+    si = cols if dy > 0.0 else -cols
+    idx = (int(i) + 1) * cols + int(j) + 1
+    t = 0.0
+    while True:
+        c = code[idx]
+        if c != 0:  # 1: occupied, 2: off the grid
+            return min(t, tmax) if c == 1 else tmax
+        if tmj < tmi:
+            t = tmj
+            idx += sj
+            tmj += tdj
+        else:
+            t = tmi
+            idx += si
+            tmi += tdi
+        if t >= tmax:
+            return tmax
+
+
+@numba.njit(cache=True, parallel=True)
+def _cast_kernel(code, cols, u0, v0, ang, tmax, out, n_chunks):
+    """All rays, split in ``n_chunks`` contiguous chunks over numba's threads."""
+    n = u0.shape[0]
+    for c in numba.prange(n_chunks):
+        dx = np.empty(_BLOCK)
+        dy = np.empty(_BLOCK)
+        for b in range(c * n // n_chunks, (c + 1) * n // n_chunks, _BLOCK):
+            e = min(b + _BLOCK, (c + 1) * n // n_chunks)
+            for r in range(b, e):
+                dx[r - b] = np.cos(ang[r])
+                dy[r - b] = np.sin(ang[r])
+            for r in range(b, e):
+                out[r] = _cast_padded(code, cols, u0[r], v0[r], dx[r - b], dy[r - b], tmax)
+
+
+def _padded_codes(occ):
+    """``occ`` with a one-cell border, flattened: 0 free, 1 occupied, 2 off the grid."""
+    code = np.full((occ.shape[0] + 2, occ.shape[1] + 2), 2, np.uint8)
+    code[1:-1, 1:-1] = occ
+    return code.reshape(-1), code.shape[1]
 
 
 #: below this many rays the serial kernels are used (thread start-up costs more than it saves)
@@ -169,7 +226,9 @@ def cast_rays(grid, starts, angles, max_range: float) -> np.ndarray:
     """Range (m) from each start along each world angle to the first occupied cell of
     ``grid.occupied``; ``max_range`` where there is none within range (or the ray leaves the grid).
 
-    The laser of the simulator (§2.7); exact DDA traversal in numba, parallel over rays.
+    The laser of the simulator (§2.7); exact DDA traversal in numba. Batches of at least
+    ``PARALLEL_MIN_RAYS`` rays run in parallel over rays (numba's threads) on a copy of the grid
+    with a border, which spares the bounds checks; both paths give the same numbers.
     """
     occ = np.asarray(getattr(grid, "occupied", None))
     if occ.ndim != 2 or occ.dtype != bool:
@@ -178,8 +237,11 @@ def cast_rays(grid, starts, angles, max_range: float) -> np.ndarray:
         raise ValueError(f"max_range must be a positive number of metres, got {max_range!r}")
     u0, v0, ang, _, res = ray_geometry(grid, starts, angles)
     out = np.empty(u0.shape[0], dtype=np.float64)
-    kernel = _cast_kernel if u0.shape[0] >= PARALLEL_MIN_RAYS else _cast_kernel_serial
-    kernel(np.ascontiguousarray(occ), u0, v0, ang, float(max_range) / res, out)
+    if u0.shape[0] >= PARALLEL_MIN_RAYS:
+        code, cols = _padded_codes(occ)
+        _cast_kernel(code, cols, u0, v0, ang, float(max_range) / res, out, 4 * numba.get_num_threads())
+    else:
+        _cast_kernel_serial(np.ascontiguousarray(occ), u0, v0, ang, float(max_range) / res, out)
     return out * res
 
 
