@@ -103,6 +103,7 @@ def _cast_kernel_serial(occ, u0, v0, ang, tmax, out):
 
 _BIG = 1e300  # "never": a crossing parameter for rays parallel to an axis (finite, unlike inf)
 _BLOCK = 256  # rays per block: directions first (libm calls), then the traversals (no calls)
+_CHUNK = 8  # blocks per hand-out to a thread
 
 
 @numba.njit(cache=True, inline="always")
@@ -141,19 +142,19 @@ def _cast_padded(code, cols, u0, v0, dx, dy, tmax):
 
 
 @numba.njit(cache=True, parallel=True)
-def _cast_kernel(code, cols, u0, v0, ang, tmax, out, n_chunks):
-    """All rays, split in ``n_chunks`` contiguous chunks over numba's threads."""
+def _cast_kernel(code, cols, u0, v0, ang, tmax, out):
+    """All rays, in blocks of ``_BLOCK`` over numba's threads (the caller sets the chunk size)."""
     n = u0.shape[0]
-    for c in numba.prange(n_chunks):
+    for blk in numba.prange((n + _BLOCK - 1) // _BLOCK):
         dx = np.empty(_BLOCK)
         dy = np.empty(_BLOCK)
-        for b in range(c * n // n_chunks, (c + 1) * n // n_chunks, _BLOCK):
-            e = min(b + _BLOCK, (c + 1) * n // n_chunks)
-            for r in range(b, e):
-                dx[r - b] = np.cos(ang[r])
-                dy[r - b] = np.sin(ang[r])
-            for r in range(b, e):
-                out[r] = _cast_padded(code, cols, u0[r], v0[r], dx[r - b], dy[r - b], tmax)
+        b = blk * _BLOCK
+        e = min(b + _BLOCK, n)
+        for r in range(b, e):
+            dx[r - b] = np.cos(ang[r])
+            dy[r - b] = np.sin(ang[r])
+        for r in range(b, e):
+            out[r] = _cast_padded(code, cols, u0[r], v0[r], dx[r - b], dy[r - b], tmax)
 
 
 def _padded_codes(occ):
@@ -239,7 +240,13 @@ def cast_rays(grid, starts, angles, max_range: float) -> np.ndarray:
     out = np.empty(u0.shape[0], dtype=np.float64)
     if u0.shape[0] >= PARALLEL_MIN_RAYS:
         code, cols = _padded_codes(occ)
-        _cast_kernel(code, cols, u0, v0, ang, float(max_range) / res, out, 4 * numba.get_num_threads())
+        # blocks are handed out a few at a time (dynamic scheduling): on a shared machine one
+        # thread may get less of its core than the other
+        old = numba.set_parallel_chunksize(_CHUNK)
+        try:
+            _cast_kernel(code, cols, u0, v0, ang, float(max_range) / res, out)
+        finally:
+            numba.set_parallel_chunksize(old)
     else:
         _cast_kernel_serial(np.ascontiguousarray(occ), u0, v0, ang, float(max_range) / res, out)
     return out * res
