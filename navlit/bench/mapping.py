@@ -95,6 +95,12 @@ def run(quick: bool = False) -> list[dict]:
     from ..mapping.suite import run_algorithm
     from ..mapping.worlds import coarsen
 
+    # numba's threading layer is chosen at the first parallel launch of the process (here, below):
+    # the OpenMP layer's idle workers sleep, and on this shared machine waking them costs ~12 ms per
+    # parallel region (other sessions' processes hold the cores), more than a whole ray-casting call;
+    # the workqueue layer's cost ~0.02 ms. An explicit NUMBA_THREADING_LAYER is respected.
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        numba.config.THREADING_LAYER = "workqueue"
     duration = 20.0 if quick else 150.0
     mh_budget = 4.0 if quick else 100.0
     fast_budget = 3.0 if quick else 8.0
@@ -121,16 +127,22 @@ def run(quick: bool = False) -> list[dict]:
             n_calls += 1
         walls.append(n_calls * n_rays / (time.perf_counter() - w))
         cpus.append(n_calls * n_rays / (time.process_time() - c))
-    threads = numba.get_num_threads()
+    threads, layer = numba.get_num_threads(), numba.threading_layer()
     rows.append({"metric": "raycast_rays_per_s", "value": float(np.median(walls)), "unit": "rays/s",
                  "samples": walls, "load_avg": float(np.median(loads)), "load_avgs": loads,
                  "note": f"cast_rays on {n_rays} rays, 0.18 m cells, 8 m, first hit, {threads} threads (numba's "
-                         f"default), wall clock, median of {len(walls)} (best {max(walls):.3g}); shared machine: "
+                         f"default; {layer} threading layer), wall clock, median of {len(walls)} (best "
+                         f"{max(walls):.3g}); shared machine: "
                          f"load avg (1 min) {min(loads):.1f}-{max(loads):.1f} on 2 cores"})
     rows.append({"metric": "raycast_rays_per_cpu_s", "value": float(np.median(cpus)), "unit": "rays/CPU-s",
                  "samples": cpus,
                  "note": f"the same calls per CPU second of the process (all threads; mean range "
                          f"{ranges.mean():.2f} m), median (best {max(cpus):.3g})"})
+    omp = _ray_rate_other_layer("omp", duration, 3 if quick else 5) if layer != "omp" else None
+    rows.append({"metric": "raycast_rays_per_s_omp_layer", "value": None if omp is None else omp["wall"],
+                 "unit": "rays/s", "samples": None if omp is None else omp["walls"],
+                 "note": "the same, measured in a child process with numba's OpenMP threading layer, median"
+                         + ("" if omp is None else f" ({omp['cpu']:.3g} rays/CPU-s); load avg {omp['load']:.1f}")})
     u0, v0, a0, _, res = raycast.ray_geometry(grid018, starts, ang)
     out = np.empty(u0.shape[0])
     occ = np.ascontiguousarray(grid018.occupied)
@@ -144,7 +156,7 @@ def run(quick: bool = False) -> list[dict]:
     lengths = np.minimum(log.ranges.ravel(), 8.0)
     t_trace = timeit(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5)
     rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace, "unit": "rays/s",
-                 "note": "all cells of each measured ray into CSR (factor graph build), 2 threads"})
+                 "note": f"all cells of each measured ray into CSR (factor graph build), {numba.get_num_threads()} threads"})
 
     # --- BP message throughput (sum-product, PCSM closed form), full cave graph
     def sweeps(graph, tab, n, parallel, fused=True):
@@ -223,6 +235,12 @@ def run(quick: bool = False) -> list[dict]:
                  "note": "per CPU second (navlit 1 thread, PGMax all its threads), median over interleaved pairs"
                          + ("" if ratio is None else f" (best {ratio.max():.3g}, worst {ratio.min():.3g})")
                          + "; target >= 10"})
+    ratio_w1 = None if peer_cpu is None else ours_wall / peer_wall
+    rows.append({"metric": "bp_speedup_over_pgmax_wall_1_thread",
+                 "value": None if ratio_w1 is None else float(np.median(ratio_w1)), "unit": "x",
+                 "samples": None if ratio_w1 is None else ratio_w1.tolist(),
+                 "note": "wall clock, navlit on 1 thread against PGMax on all its threads, median over interleaved "
+                         "pairs" + ("" if ratio_w1 is None else f" (best {ratio_w1.max():.3g})")})
     ratio_w = None if peer_cpu is None else ours_wall2 / peer_wall
     rows.append({"metric": "bp_speedup_over_pgmax_wall", "value": None if ratio_w is None else float(np.median(ratio_w)),
                  "unit": "x", "samples": None if ratio_w is None else ratio_w.tolist(),
@@ -256,3 +274,42 @@ def _seq_rate(g, tables, B, n):
     for _ in range(n):
         B.bp_sweep(g, tables, st, "sum", "sequential", rng)
     return n * g.n_edges / (time.process_time() - c)
+
+
+_CHILD = """
+import json, os, sys, time
+import numpy as np
+from navlit.mapping import raycast
+from navlit.mapping.problems import make_problem
+from navlit.mapping.worlds import coarsen
+p = make_problem("cave", duration_s=float(sys.argv[1]))
+grid = coarsen(p.world, 0.18)
+starts = np.repeat(p.log.poses[:, :2], p.log.angles.size, axis=0)
+ang = (p.log.poses[:, 2:3] + p.log.angles[None]).ravel()
+raycast.cast_rays(grid, starts, ang, 8.0)
+walls, cpus = [], []
+for _ in range(int(sys.argv[2])):
+    n, w, c = 0, time.perf_counter(), time.process_time()
+    while n < 3 or time.perf_counter() - w < 0.5:
+        raycast.cast_rays(grid, starts, ang, 8.0)
+        n += 1
+    walls.append(n * len(ang) / (time.perf_counter() - w))
+    cpus.append(n * len(ang) / (time.process_time() - c))
+print(json.dumps({"wall": float(np.median(walls)), "cpu": float(np.median(cpus)), "walls": walls,
+                  "load": os.getloadavg()[0]}))
+"""
+
+
+def _ray_rate_other_layer(layer, duration, repeats):
+    """The ray-casting rate in a child process with numba threading layer ``layer`` (None on failure)."""
+    import json
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_THREADING_LAYER=layer)
+    try:
+        out = subprocess.run([sys.executable, "-c", _CHILD, str(duration), str(repeats)], env=env, check=True,
+                             capture_output=True, text=True, timeout=600)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError):
+        return None
