@@ -22,6 +22,15 @@ def test_bench_json():
     assert data["filter_cell_updates_per_s"] > 0 and "provenance" in data
 
 
+def test_bench_save_writes_result_with_provenance(tmp_path):
+    subprocess.run([sys.executable, "-m", "navlit.bench", "intro", "--quick", "--save", "--out", str(tmp_path)],
+                   capture_output=True, text=True, check=True)
+    data = json.loads((tmp_path / "bench.json").read_text())
+    prov = json.loads((tmp_path / "bench.json.provenance.json").read_text())
+    assert data["filter_cell_updates_per_s"] > 0 and data["rows"]
+    assert "--save" in prov["command"] and prov["wall_time_s"] > 0
+
+
 def test_experiment_writes_result_with_provenance(tmp_path):
     subprocess.run([sys.executable, "-m", "navlit.experiments", "intro", "--episodes", "1", "--out", str(tmp_path)],
                    capture_output=True, text=True, check=True)

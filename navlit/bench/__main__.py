@@ -1,4 +1,4 @@
-"""``python -m navlit.bench <name> [--json] [--quick]``."""
+"""``python -m navlit.bench <name> [--json] [--quick] [--save [--out DIR]]``."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import json
 import sys
 
 from . import BENCHMARKS, format_table
-from ..experiments import provenance
+from .. import config
+from ..experiments import provenance, write_result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -17,6 +18,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--quick", action="store_true", help="small sizes (seconds), for smoke tests")
+    parser.add_argument("--save", action="store_true",
+                        help="also write the measurement to book/results/<name>/bench.json with a provenance sidecar")
+    parser.add_argument("--out", default=None, help="folder for --save (default: book/results/<name>/)")
     args = parser.parse_args(argv)
     mod = importlib.import_module(BENCHMARKS[args.name], __package__)
     import time
@@ -24,12 +28,16 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     rows = mod.run(quick=args.quick)
     wall = time.perf_counter() - t0
+    out = {r["metric"]: r["value"] for r in rows}
+    out["rows"] = rows
+    prov = provenance(wall_time_s=wall, seeds=[0],
+                      command=["python", "-m", "navlit.bench", *(sys.argv[1:] if argv is None else argv)])
+    if args.save:
+        folder = args.out or config.results_path(args.name, "bench.json").parent
+        path = write_result(f"{folder}/bench.json", out, prov)
+        print(f"wrote {path}", file=sys.stderr)
     if args.json:
-        out = {r["metric"]: r["value"] for r in rows}
-        out["rows"] = rows
-        out["provenance"] = provenance(wall_time_s=wall, seeds=[0],
-                                       command=["python", "-m", "navlit.bench", *sys.argv[1:]])
-        print(json.dumps(out, indent=1))
+        print(json.dumps({**out, "provenance": prov}, indent=1))
     else:
         print(format_table(rows))
     return 0
