@@ -269,6 +269,15 @@ def test_parallel_cast_equals_the_serial_kernel_bit_for_bit(rng, monkeypatch):
     ok = (ang % (np.pi / 4) != 0) & (frac > 0).all(axis=1)  # the marching reference is ambiguous on grid lines
     ref = raycast.cast_rays_reference(world, starts[ok][:300], ang[ok][:300], 5.0, step=1e-3)
     assert np.abs(parallel[ok][:300] - ref).max() <= 1e-3 * 0.1 + 1e-12
+    for k, bad, match in ((5, [np.nan, 1.0], "finite"), (9, [1e3, 0.0], "off the map")):  # checked in the kernel
+        s2 = starts.copy()
+        s2[k] = bad
+        with pytest.raises(ValueError, match=match):
+            raycast.cast_rays(world, s2, ang, 5.0)
+    a2 = ang.copy()
+    a2[3] = np.inf
+    with pytest.raises(ValueError, match="finite"):
+        raycast.cast_rays(world, starts, a2, 5.0)
 
 
 def test_simulator_stays_in_free_space_and_is_seeded():

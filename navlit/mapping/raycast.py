@@ -102,15 +102,15 @@ def _cast_kernel_serial(occ, u0, v0, ang, tmax, out):
 
 
 _BIG = 1e300  # "never": a crossing parameter for rays parallel to an axis (finite, unlike inf)
-_BLOCK = 256  # rays per block: directions first (libm calls), then the traversals (no calls)
+_BLOCK = 256  # rays per block: start-ups first (libm calls, divisions), then the traversals
 _CHUNK = 8  # blocks per hand-out to a thread
 
 
 @numba.njit(cache=True, inline="always")
-def _cast_padded(code, cols, u0, v0, dx, dy, tmax):
-    """:func:`_cast_one` on the padded code grid (see :func:`_padded_codes`): the same arithmetic,
-    so the same result to the last bit, with no bounds checks (the border cells stop the ray) and
-    with the start-up's sign tests written as selects (they are unpredictable branches)."""
+def _start_padded(cols, u0, v0, dx, dy):
+    """:func:`_dda_init` for the padded code grid (see :func:`_padded_codes`), as flat index and
+    signed index steps; the same arithmetic, with the sign tests written as selects (they are
+    unpredictable branches) and ``_BIG`` for "never" (rays parallel to an axis)."""
     j = np.floor(u0)
     i = np.floor(v0)
     adx = abs(dx)
@@ -123,7 +123,13 @@ def _cast_padded(code, cols, u0, v0, dx, dy, tmax):
     tmi = ni / ady if ady > 0.0 else _BIG
     sj = 1 if dx > 0.0 else -1
     si = cols if dy > 0.0 else -cols
-    idx = (int(i) + 1) * cols + int(j) + 1
+    return (int(i) + 1) * cols + int(j) + 1, sj, si, tdj, tdi, tmj, tmi
+
+
+@numba.njit(cache=True, inline="always")
+def _walk_padded(code, idx, sj, si, tdj, tdi, tmj, tmi, tmax):
+    """:func:`_cast_one`'s traversal on the padded code grid: no bounds checks (the border cells
+    stop the ray); the same steps, so the same result to the last bit."""
     t = 0.0
     while True:
         c = code[idx]
@@ -141,20 +147,51 @@ def _cast_padded(code, cols, u0, v0, dx, dy, tmax):
             return tmax
 
 
+@numba.njit(cache=True)
+def _cast_range(code, cols, starts, ang, x0, y0, res, tmax, out, lo, hi):
+    """Rays ``lo:hi`` on the padded code grid, from world starts (m) to ranges (m). First every
+    ray's start-up (cell-unit start, the checks of :func:`ray_geometry`, direction by libm,
+    divisions: straight-line code the CPU overlaps across rays), then the traversals. Returns the
+    number of invalid rays (non-finite, or starting off the grid; their range is NaN)."""
+    m = hi - lo
+    rows = code.shape[0] // cols - 2
+    idx = np.empty(m, np.int64)
+    sj = np.empty(m, np.int64)
+    si = np.empty(m, np.int64)
+    tdj = np.empty(m)
+    tdi = np.empty(m)
+    tmj = np.empty(m)
+    tmi = np.empty(m)
+    bad = 0
+    for k in range(m):
+        r = lo + k
+        u0 = (starts[r, 0] - x0) / res
+        v0 = (starts[r, 1] - y0) / res
+        if not (np.isfinite(ang[r]) and 0.0 <= u0 < cols - 2 and 0.0 <= v0 < rows):  # NaN fails too
+            bad += 1
+            idx[k] = -1
+            continue
+        idx[k], sj[k], si[k], tdj[k], tdi[k], tmj[k], tmi[k] = _start_padded(cols, u0, v0, np.cos(ang[r]),
+                                                                             np.sin(ang[r]))
+    for k in range(m):
+        if idx[k] < 0:
+            out[lo + k] = np.nan
+        else:
+            out[lo + k] = _walk_padded(code, idx[k], sj[k], si[k], tdj[k], tdi[k], tmj[k], tmi[k], tmax) * res
+    return bad
+
+
 @numba.njit(cache=True, parallel=True)
-def _cast_kernel(code, cols, u0, v0, ang, tmax, out):
-    """All rays, in blocks of ``_BLOCK`` over numba's threads (the caller sets the chunk size)."""
-    n = u0.shape[0]
-    for blk in numba.prange((n + _BLOCK - 1) // _BLOCK):
-        dx = np.empty(_BLOCK)
-        dy = np.empty(_BLOCK)
-        b = blk * _BLOCK
-        e = min(b + _BLOCK, n)
-        for r in range(b, e):
-            dx[r - b] = np.cos(ang[r])
-            dy[r - b] = np.sin(ang[r])
-        for r in range(b, e):
-            out[r] = _cast_padded(code, cols, u0[r], v0[r], dx[r - b], dy[r - b], tmax)
+def _cast_kernel(code, cols, starts, ang, x0, y0, res, tmax, out):
+    """All rays, in blocks of ``_BLOCK`` over numba's threads (the caller sets the chunk size); the
+    work of a block is a separate function. Returns the number of invalid rays."""
+    n = ang.shape[0]
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    bad = np.zeros(n_blocks, np.int64)
+    for blk in numba.prange(n_blocks):
+        bad[blk] = _cast_range(code, cols, starts, ang, x0, y0, res, tmax, out, blk * _BLOCK,
+                               min((blk + 1) * _BLOCK, n))
+    return bad.sum()
 
 
 def _padded_codes(occ):
@@ -228,27 +265,37 @@ def cast_rays(grid, starts, angles, max_range: float) -> np.ndarray:
     ``grid.occupied``; ``max_range`` where there is none within range (or the ray leaves the grid).
 
     The laser of the simulator (§2.7); exact DDA traversal in numba. Batches of at least
-    ``PARALLEL_MIN_RAYS`` rays run in parallel over rays (numba's threads) on a copy of the grid
-    with a border, which spares the bounds checks; both paths give the same numbers.
+    ``PARALLEL_MIN_RAYS`` rays run in parallel over rays (numba's threads), with the checks of
+    :func:`ray_geometry` inside the kernel, on a copy of the grid with a border that spares the
+    bounds checks; both paths give the same numbers to the last bit.
     """
     occ = np.asarray(getattr(grid, "occupied", None))
     if occ.ndim != 2 or occ.dtype != bool:
         raise TypeError("grid.occupied must be a 2D bool array")
     if not (np.isfinite(max_range) and max_range > 0):
         raise ValueError(f"max_range must be a positive number of metres, got {max_range!r}")
-    u0, v0, ang, _, res = ray_geometry(grid, starts, angles)
-    out = np.empty(u0.shape[0], dtype=np.float64)
-    if u0.shape[0] >= PARALLEL_MIN_RAYS:
+    starts = np.asarray(starts, dtype=np.float64)
+    angles = np.asarray(angles, dtype=np.float64)
+    if starts.ndim == 2 and starts.shape[1] == 2 and angles.shape == (starts.shape[0],) \
+            and starts.shape[0] >= PARALLEL_MIN_RAYS:
+        shape, res, origin = _grid_args(grid)
         code, cols = _padded_codes(occ)
+        out = np.empty(starts.shape[0], dtype=np.float64)
         # blocks are handed out a few at a time (dynamic scheduling): on a shared machine one
         # thread may get less of its core than the other
         old = numba.set_parallel_chunksize(_CHUNK)
         try:
-            _cast_kernel(code, cols, u0, v0, ang, float(max_range) / res, out)
+            bad = _cast_kernel(code, cols, np.ascontiguousarray(starts), np.ascontiguousarray(angles), origin[0],
+                               origin[1], res, float(max_range) / res, out)
         finally:
             numba.set_parallel_chunksize(old)
-    else:
-        _cast_kernel_serial(np.ascontiguousarray(occ), u0, v0, ang, float(max_range) / res, out)
+        if bad:
+            ray_geometry(grid, starts, angles)  # raises the detailed error
+            raise ValueError(f"{bad} ray(s) start off the map or are not finite")
+        return out
+    u0, v0, ang, _, res = ray_geometry(grid, starts, angles)
+    out = np.empty(u0.shape[0], dtype=np.float64)
+    _cast_kernel_serial(np.ascontiguousarray(occ), u0, v0, ang, float(max_range) / res, out)
     return out * res
 
 
