@@ -9,6 +9,12 @@ ray: an OR over all its cells and a unary factor on the auxiliary). Both run flo
 damping 0.5; edge updates count the ray graph's edges once per sweep, per CPU second of the process
 (all its threads: XLA may use both cores, navlit uses one). The two are measured in turns, several
 times, in the same process: the table gives medians, the rows' ``samples`` every measurement.
+
+Ray casting is ``cast_rays`` on the run's rays with numba's default thread count, wall clock and
+per CPU second, under numba's workqueue threading layer (set here unless ``NUMBA_THREADING_LAYER``
+is given): with the OpenMP layer, whose idle workers sleep, a parallel region costs milliseconds
+on a machine whose cores other sessions keep busy; the OpenMP rate is measured beside it in a
+child process.
 """
 
 from __future__ import annotations
