@@ -86,7 +86,7 @@ def _update_factor(f, msg, ptr, cells, thf, thn, L, nu, nu_out, damping, only, l
 # computes, damps and stores the outgoing messages and adds them to the beliefs. The same arithmetic
 # in the same order as the generic path (the tests check they agree), 1.7x its edge rate.
 @numba.njit(cache=True, inline="always")
-def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, sf, use_dirty, tol, dirty_out,
+def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, use_dirty, tol, dirty_out,
                  acc=True):
     """Update factor ``f``'s messages from beliefs ``L`` and old messages ``nu`` into ``nu_out``; add
     ``new - gs * old`` to ``Lacc`` (flooding: ``gs = 0``, ``Lacc`` the next beliefs; Gauss-Seidel:
@@ -99,16 +99,15 @@ def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, 
     last = s + n - 1
     lam_last = L[cells[last]] - nu[last]
     la_last = -_softplus(lam_last)  # log(1 - q_n)
-    suf = 0.0
-    for k in range(n - 2, -1, -1):  # log(1 - q_k) and the suffix sums over k < j < n-1
+    total = 0.0
+    for k in range(n - 2, -1, -1):  # log(1 - q_k) and their sum, log A_n
         v = -_softplus(L[cells[s + k]] - nu[s + k])
         la[k] = v
-        sf[k] = suf
-        suf += v
+        total += v
     wl = th_other - thf[last]  # log(psi_last / psi_other)
     wn = th_other - thn[f]
     old = nu[last]
-    new = keep * (_log1p_scaled(suf, wl) - _log1p_scaled(suf, wn)) + damping * old
+    new = keep * (_log1p_scaled(total, wl) - _log1p_scaled(total, wn)) + damping * old
     biggest = abs(new - old)
     c = cells[last]
     if acc:
@@ -120,13 +119,11 @@ def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, 
         return biggest
     log_c = _logaddexp(lam_last + la_last + wl, la_last + wn)
     lc1 = log_c + np.log(-np.expm1(-log_c)) if log_c > 0.0 else 0.0
-    pre = 0.0
     for k in range(n - 1):
         if log_c > 0.0:  # the usual case: log(C - 1) once per factor
-            o = -_softplus(pre + sf[k] + lc1)
+            o = -_softplus((total - la[k]) + lc1)
         else:
-            o = -_log1p_scaled(pre + sf[k], log_c)
-        pre += la[k]
+            o = -_log1p_scaled(total - la[k], log_c)
         e = s + k
         old = nu[e]
         new = keep * o + damping * old
@@ -143,12 +140,11 @@ def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, 
 @numba.njit(cache=True)
 def _sweep_flooding_pcsm(ptr, cells, thf, thn, L, nu, nu_new, L_new, damping, maxlen):
     la = np.empty(maxlen)
-    sf = np.empty(maxlen)
     no_dirty = np.zeros(0, np.bool_)
     L_new[:] = 0.0
     biggest = 0.0
     for f in range(ptr.shape[0] - 1):
-        biggest = max(biggest, _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_new, L_new, 0.0, damping, la, sf,
+        biggest = max(biggest, _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_new, L_new, 0.0, damping, la,
                                             False, 0.0, no_dirty))
     return biggest
 
@@ -161,10 +157,9 @@ def _sweep_flooding_pcsm_parallel(ptr, cells, cell_ptr, cell_edges, thf, thn, L,
     big = np.zeros(n_chunks)
     for c in numba.prange(n_chunks):
         la = np.empty(maxlen)
-        sf = np.empty(maxlen)
         no_dirty = np.zeros(0, np.bool_)
         for f in range(c * n_f // n_chunks, (c + 1) * n_f // n_chunks):  # beliefs summed per cell below
-            big[c] = max(big[c], _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_new, L, 0.0, damping, la, sf,
+            big[c] = max(big[c], _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_new, L, 0.0, damping, la,
                                               False, 0.0, no_dirty, False))
     for i in numba.prange(L.shape[0]):
         acc = 0.0
@@ -177,7 +172,6 @@ def _sweep_flooding_pcsm_parallel(ptr, cells, cell_ptr, cell_edges, thf, thn, L,
 @numba.njit(cache=True)
 def _sweep_serial_pcsm(order, ptr, cells, thf, thn, L, nu, damping, maxlen, dirty_in, dirty_out, tol, use_dirty):
     la = np.empty(maxlen)
-    sf = np.empty(maxlen)
     _accumulate(cells, nu, L)  # exact beliefs at the start of every sweep (no drift)
     biggest = 0.0
     updated = 0
@@ -190,7 +184,7 @@ def _sweep_serial_pcsm(order, ptr, cells, thf, thn, L, nu, damping, maxlen, dirt
                     break
             if not active:
                 continue
-        biggest = max(biggest, _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu, L, 1.0, damping, la, sf,
+        biggest = max(biggest, _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu, L, 1.0, damping, la,
                                             use_dirty, tol, dirty_out))
         updated += 1
     return biggest, updated

@@ -208,37 +208,33 @@ def _sp_factor_pcsm(lam, th_other, th_last, th_none, n, out, la, lb):
     """Sum-product messages of a piecewise-constant factor (eq 2.28) in closed form, O(n).
 
     Energies: ``th_other`` if the first occupied cell comes before the last cell, ``th_last`` if it
-    is the last cell, ``th_none`` if all are free. With ``A_k = prod_{j<n, j!=k} (1 - q_j)`` (by
-    prefix and suffix sums of ``log(1 - q_j)``), and ``psi`` relative to ``psi_other``, eq (2.35) is
-    ``mu_k(1) = 1``, ``mu_k(0) = 1 + A_k (C - 1)`` with ``C = q_n psi_last + (1 - q_n) psi_none``
-    for k < n, and ``mu_n(l) = 1 + A_n (psi_l - 1)`` (``psi_1 = psi_last``, ``psi_0 = psi_none``).
-    Two transcendental functions per edge.
+    is the last cell, ``th_none`` if all are free. With ``A_k = prod_{j<n, j!=k} (1 - q_j)`` and
+    ``psi`` relative to ``psi_other``, eq (2.35) is ``mu_k(1) = 1``, ``mu_k(0) = 1 + A_k (C - 1)``
+    with ``C = q_n psi_last + (1 - q_n) psi_none`` for k < n, and ``mu_n(l) = 1 + A_n (psi_l - 1)``
+    (``psi_1 = psi_last``, ``psi_0 = psi_none``). The prefix and suffix products of eq (2.35) are
+    one sum here, ``log A_k = log A_n - log(1 - q_k)`` (its rounding error is a few ulps of
+    ``log A_n``: harmless next to the message). Two transcendental functions per edge, skipped
+    where the log-odds are saturated.
     """
-    # backward pass: log(1 - q_k), and in out[k] the suffix sum over k < j < n-1
-    suf = 0.0
+    # backward pass: log(1 - q_k) and their sum over k < n-1
+    total = 0.0  # log A_n
     la[n - 1] = -_softplus(lam[n - 1])
     for k in range(n - 2, -1, -1):
         la[k] = -_softplus(lam[k])  # log(1 - q_k)
-        out[k] = suf
-        suf += la[k]
-    total = suf  # log A_n = sum over j < n-1
+        total += la[k]
     wl = th_other - th_last  # log(psi_last / psi_other)
     wn = th_other - th_none
     out[n - 1] = _log1p_scaled(total, wl) - _log1p_scaled(total, wn)
     if n == 1:
         return
     log_c = _logaddexp(lam[n - 1] + la[n - 1] + wl, la[n - 1] + wn)  # log q_n = lam + log(1 - q_n)
-    # forward pass with the prefix sum: log A_k = prefix + suffix
-    pre = 0.0
     if log_c > 0.0:  # the usual case (psi_last, psi_none >= psi_other): log(C - 1) once per factor
         lc1 = log_c + np.log(-np.expm1(-log_c))
         for k in range(n - 1):
-            out[k] = -_softplus(pre + out[k] + lc1)
-            pre += la[k]
+            out[k] = -_softplus((total - la[k]) + lc1)
     else:
         for k in range(n - 1):
-            out[k] = -_log1p_scaled(pre + out[k], log_c)
-            pre += la[k]
+            out[k] = -_log1p_scaled(total - la[k], log_c)
 
 
 @numba.njit(cache=True)
