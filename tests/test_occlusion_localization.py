@@ -55,7 +55,7 @@ def test_state_round_trip(window):
 def test_track_energy_matches_the_numpy_model(window):
     """With ρ(E) ≈ E (τ → ∞) the torch E_track equals eq (4.15) assembled from the numpy model."""
     win, theta0, layout = window
-    cfg = Lz.EnergyConfig(tau_px=1e7, rho_bg=0.0)
+    cfg = Lz.EnergyConfig(tau_px=1e7, rho_bg=0.0, axis_scale=M.AXIS_SCALE, track_weight="sum")
     with torch.no_grad():
         e = float(Lz.energy_terms(torch.as_tensor(theta0), win, layout, cfg)["track"])
     pos, yaw, dims = Lz.state_to_numpy(theta0, layout)
@@ -74,6 +74,20 @@ def test_track_energy_matches_the_numpy_model(window):
         E = np.where(np.isfinite(E), E, 0.0)
         ref += (w * T * E * win.cand[rows][..., None]).sum()
     assert e == pytest.approx(ref, rel=1e-6)
+
+
+def test_per_car_track_weights(window):
+    """A cap no car-frame reaches leaves eq (4.15)'s plain sum; a cap of c tracks never adds energy."""
+    win, theta0, layout = window
+    th = torch.as_tensor(theta0)
+    with torch.no_grad():
+        e = {c: float(Lz.energy_terms(th, win, layout, Lz.EnergyConfig(track_weight="per_car", track_cap=c))["track"])
+             for c in (1e9, 20.0, 1.0)}
+        plain = float(Lz.energy_terms(th, win, layout, Lz.EnergyConfig(track_weight="sum"))["track"])
+    assert e[1e9] == pytest.approx(plain, rel=1e-12)
+    assert plain >= e[20.0] >= e[1.0] > 0.0
+    n_fi = Lz._tensors(win)["n_fi"]
+    assert float(n_fi.min()) >= 1.0
 
 
 @pytest.mark.parametrize("terms", ["track+detect", "trackNoOcc+detectNoOcc"])
@@ -104,6 +118,31 @@ def test_occlusion_widens_the_detection_term(window):
     assert on <= off  # a widened covariance never lowers a Gaussian score's reach
 
 
+def test_edge_occlusion_is_the_least_over_the_edge(window):
+    """Θ of eq (4.17) on an edge is in [0, 1], at most its midpoint value, and zero without occluders;
+    with c_occ = 0 the occlusion-aware E_detect is E_detectNoOcc."""
+    win, theta0, layout = window
+    T_ = Lz._tensors(win)
+    with torch.no_grad():
+        pos_w, yaw_w, dims = Lz.unpack(torch.as_tensor(theta0), layout)
+        m_c, yaw_c = Lz._camera_frame(T_, pos_w, yaw_w)
+        Pinv, R, axes = Lz._ellipsoids(m_c, yaw_c, dims[None], 1.24)
+        mu, Ginv, ok = Lz._conics(m_c, R, axes, T_["K"])
+        di, dt = T_["det_car"], T_["det_frame"]
+        box = Lz._bbox_of_cuboids(m_c[dt, di], Lz._yaw_R(yaw_c[dt, di]), dims[di], T_["K"], win.size)
+        th5 = Lz.edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, (0.1, 0.3, 0.5, 0.7, 0.9)).numpy()
+        th1 = Lz.edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, (0.5,)).numpy()
+        none = Lz.edge_occlusion(box, m_c, Pinv, mu, Ginv, torch.zeros_like(ok), di, dt).numpy()
+        e = {c: float(Lz.energy_terms(torch.as_tensor(theta0), win, layout, Lz.EnergyConfig(c_occ=c))["detect"])
+             for c in (0.0, 1.0)}
+        e_no = float(Lz.energy_terms(torch.as_tensor(theta0), win, layout, Lz.EnergyConfig(occ_detect=False))["detect"])
+    assert th5.shape == (len(di), 4)
+    assert np.all((th5 >= 0) & (th5 <= 1)) and np.all(th5 <= th1 + 1e-15)
+    assert th1.max() > 0.5  # the fixture has occluded edges
+    assert np.all(none == 0.0)
+    assert e[0.0] == pytest.approx(e_no, rel=1e-12) and e[1.0] <= e_no
+
+
 def test_optimisers_lower_the_energy_and_are_deterministic(window):
     win, theta0, layout = window
     cfg = Lz.EnergyConfig()
@@ -115,6 +154,9 @@ def test_optimisers_lower_the_energy_and_are_deterministic(window):
     assert tr_l[-1, 1] < tr_l[0, 1]
     _, tr_log = Lz.lbfgs(win, layout, theta0, cfg, max_iter=15, log_energy=True)
     assert tr_log[-1, 1] < tr_log[0, 1] and tr_log[0, 1] == pytest.approx(tr_l[0, 1])  # same energy, same start
+    th_s, tr_s = Lz.lbfgs(win, layout, theta0, cfg, max_iter=15, log_energy=True, scales=layout.scales())
+    assert tr_s[0, 1] == pytest.approx(tr_l[0, 1]) and tr_s[-1, 1] < tr_s[0, 1]  # rescaled: same start
+    assert float(Lz.energy(torch.as_tensor(th_s), win, layout, cfg)) == pytest.approx(tr_s[-1, 1])
     assert float(Lz.energy(torch.as_tensor(th_l), win, layout, cfg)) == pytest.approx(tr_l[-1, 1])
     pos, _, dims = Lz.state_to_numpy(th_l, layout)
     err = Lz.localization_errors(win, pos, dims)

@@ -9,7 +9,9 @@
   L-BFGS (torch autograd) needs to reach that same energy from the same start. Both evaluate the
   same function, ``navlit.occlusion.localization.energy`` ("track+detect", float64, one thread).
   The fast optimiser minimises ``ln E`` (same minimisers; ``1/S'`` of eq 4.19 makes ``E`` span seven
-  orders of magnitude from the initialisation); ``fast_plain_s_to_energy`` is L-BFGS on ``E`` itself.
+  orders of magnitude from the initialisation) in the units of MH's proposal scales
+  (``Layout.scales``: the same per-unknown knowledge MH is given); ``fast_plain_s_to_energy`` is
+  L-BFGS on ``E`` itself, unscaled. Both optimisers are warmed up (a few steps) outside the timings.
 """
 
 from __future__ import annotations
@@ -71,17 +73,21 @@ def run(quick: bool = False) -> list[dict]:
     theta0, layout = Lz.initialise(win)
     cfg = Lz.EnergyConfig()
     n_iter = 150 if quick else 3000
-    Lz.energy(torch.as_tensor(theta0), win, layout, cfg)  # warm caches
+    # warm-up outside the timings, for both: caches, autograd and the optimisers' first calls
+    Lz.metropolis_hastings(win, layout, theta0, cfg, n_iter=3, seed=1)
+    Lz.lbfgs(win, layout, theta0, cfg, max_iter=3, log_energy=True, scales=layout.scales())
     _, tr_mh = Lz.metropolis_hastings(win, layout, theta0, cfg, n_iter=n_iter, seed=0)
     e_mh = float(tr_mh[-1, 1])
     mh_s = float(tr_mh[np.argmax(tr_mh[:, 1] <= e_mh), 0])
-    def time_to(log_energy):
-        _, tr = Lz.lbfgs(win, layout, theta0, cfg, max_iter=500, target=e_mh, log_energy=log_energy)
+
+    def time_to(**kw):
+        _, tr = Lz.lbfgs(win, layout, theta0, cfg, max_iter=500, target=e_mh, **kw)
         ok = bool(tr[-1, 1] <= e_mh)
         return (float(tr[np.argmax(tr[:, 1] <= e_mh), 0]) if ok else float("nan")), ok, len(tr)
 
-    fast_s, reached, n_fast = time_to(True)
-    plain_s, plain_reached, n_plain = time_to(False)
+    # L-BFGS in the units of MH's proposal scales (metres, radians, log-dimensions): the same knowledge
+    fast_s, reached, n_fast = time_to(log_energy=True, scales=layout.scales())
+    plain_s, plain_reached, n_plain = time_to(log_energy=False)
     t0 = time.perf_counter()
     _, tr_full = Lz.lbfgs(win, layout, theta0, cfg, max_iter=200)
     per_eval = (time.perf_counter() - t0) / max(len(tr_full), 1)
@@ -89,11 +95,11 @@ def run(quick: bool = False) -> list[dict]:
     rows += [
         {"metric": "mh_s_to_energy", "value": mh_s, "unit": "s", "case": f"{n_iter} MH steps; {case}",
          "energy": e_mh, "evaluations": int(n_iter + 1)},
-        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E, autograd",
+        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E in MH's proposal units, autograd",
          "reached": reached, "evaluations": n_fast, "peer": "MH", "ratio": mh_s / fast_s if reached else None},
         {"metric": "mh_over_fast_speedup", "value": mh_s / fast_s if reached else float("nan"), "unit": "x",
          "target": ">= 50"},
-        {"metric": "fast_plain_s_to_energy", "value": plain_s, "unit": "s", "case": "L-BFGS on E itself",
+        {"metric": "fast_plain_s_to_energy", "value": plain_s, "unit": "s", "case": "L-BFGS on E itself, unscaled",
          "reached": plain_reached, "evaluations": n_plain, "peer": "MH",
          "ratio": mh_s / plain_s if plain_reached else None},
         {"metric": "fast_final_energy", "value": float(tr_full[-1, 1]), "unit": "energy",

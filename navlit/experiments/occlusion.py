@@ -37,6 +37,8 @@ from . import provenance, write_result
 SUBSETS = ("Dynamic & occluded", "Occluded", "Dynamic", "All")
 ASSOC_METHODS = ("Ours", "Ours (exact T)", "Ours (no T)", "BBox", "BM", "RAS", "Cuboids", "Oracle")
 LOC_METHODS = ("Point cloud fitting", "Initialization", *Lz.TERMS)
+#: L-BFGS on ln E: the same minimisers as E, better conditioned while 1/S' of eq (4.19) spans orders of magnitude
+LBFGS_OPTIONS = {"log_energy": True}
 
 
 def add_arguments(p) -> None:
@@ -170,7 +172,7 @@ def localization_sequence(seed: int, n_frames: int, window: int, mh_iter: int = 
     for name in Lz.TERMS:
         c = cfg.with_terms(name)
         t_start = time.perf_counter()
-        th, trace = Lz.lbfgs(win, layout, th0, c, max_iter=max_iter)
+        th, trace = Lz.lbfgs(win, layout, th0, c, max_iter=max_iter, **LBFGS_OPTIONS)
         seconds[name] = time.perf_counter() - t_start
         p, _, d = Lz.state_to_numpy(th, layout)
         rows[name] = Lz.localization_errors(win, p, d)
@@ -217,9 +219,11 @@ def summarise_localization(per_seq: list) -> dict:
 
 
 # ----------------------------------------------------------------------------- driver
-def _checkpoint_dir(args) -> "Path":
-    key = json.dumps({k: getattr(args, k) for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter", "max_iter")},
-                     sort_keys=True)
+def _checkpoint_dir(args, part: str = "association") -> "Path":
+    key = {k: getattr(args, k) for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter", "max_iter")}
+    if part == "localization":  # the energy's settings and the optimiser are part of the result
+        key = {**key, "energy": Lz.EnergyConfig().__dict__, "optimiser": LBFGS_OPTIONS}
+    key = json.dumps(key, sort_keys=True, default=list)
     d = config.REPO_ROOT / "_build" / "checkpoints" / "occlusion" / hashlib.sha1(key.encode()).hexdigest()[:10]
     d.mkdir(parents=True, exist_ok=True)
     return d
@@ -242,6 +246,7 @@ def run(args) -> None:
     args.mh_windows = args.mh_windows if args.mh_windows is not None else (3 if args.full else 0)
     seeds = S.test_set_seeds(n_seq, base=4000 + args.seed)  # --seed 0: the test set
     ck = _checkpoint_dir(args)
+    ck_loc = _checkpoint_dir(args, "localization")
     common = {"sequences": n_seq, "frames": args.frames, "synthetic": True,
               "note": "synthetic KITTI-like sequences from navlit.occlusion.scenes; KITTI raw is not used"}
     if args.part in ("all", "association"):
@@ -258,16 +263,17 @@ def run(args) -> None:
         print(f"wrote {path} ({wall:.0f} s)")
     if args.part in ("all", "localization"):
         t0 = time.perf_counter()
-        per_seq = [_cached(ck / f"loc_{s}.json",
+        per_seq = [_cached(ck_loc / f"loc_{s}.json",
                            lambda s=s, k=k: localization_sequence(s, args.frames, args.window,
                                                                   args.mh_iter if k < args.mh_windows else 0,
                                                                   max_iter=args.max_iter))
                    for k, s in enumerate(tqdm(seeds, desc="localization"))]
         wall = time.perf_counter() - t0
         data = {**common, "window": args.window, "methods": LOC_METHODS, "energy": Lz.EnergyConfig().__dict__,
+                "lbfgs": {**LBFGS_OPTIONS, "max_iter": args.max_iter},
                 "table": summarise_localization(per_seq), "per_sequence": [r for r in per_seq if r is not None]}
         path = write_result(args.out / "localization.json", data,
-                            provenance(wall_time_s=wall, seeds=seeds, checkpoints=str(ck)))
+                            provenance(wall_time_s=wall, seeds=seeds, checkpoints=str(ck_loc)))
         for m, v in data["table"].items():
             if not m.startswith("_"):
                 print(f"{m:28s} t {v['t']:.2f} m  dim {v['dim']:.2f} m")

@@ -14,15 +14,23 @@ negative log-likelihood is
   reflection nodes, approximate transmission eq (4.8) through every car. A ray that no car
   reflects (mass ``1 - Σ_i ∫ a^{ij}``) reaches the background, which costs a constant ``ρ_bg``;
   without that term the energy would be lowest with every car moved out of every ray. The
-  reprojection error is robustified, ``ρ(E) = τ² ln(1 + E/τ²)``. *NoOcc*: ``a^{ij}`` without the
+  reprojection error is robustified, ``ρ(E) = τ² ln(1 + E/τ²)``. Unit of the sum over tracks: a
+  car's tracks in one frame pair count as at most ``track_cap`` tracks (weights ``min(n, cap)/n``),
+  so that a near car with thousands of tracks — whose ellipsoid puts the reflections in front of
+  its true faces, and whose track energy is lowest with the car shrunk — does not outweigh the
+  size prior by orders of magnitude. *NoOcc*: ``a^{ij}`` without the
   transmission (every car claims every ray it meets);
 * ``E_detect`` (eq 4.19): ``1 / S'(B̄^i(t))``, the inverse of the fitted detection-score mixture
   eq (4.16) at the hypothesised box (the image box of the car's projected cuboid), with each
   component's covariance augmented by ``ρ_i ρ_iᵀ``, ``ρ_i`` the occlusion probability eq (4.17) at
-  the four edges of that box (eq 4.18), scaled to pixels by ``c_occ`` × the box width/height.
+  the four edges of that box (eq 4.18), scaled to pixels by ``c_occ`` × the box width/height. Θ of
+  an edge is the smallest of its values at ``edge_samples`` points along the edge: the visible box
+  a detector reports moves an edge only where all of it is hidden (sampled at the midpoint alone, a
+  corner occluder marks three edges, and the rank-one widening then misses the one that moved).
   *NoOcc*: no augmentation;
 * ``E_dyn``: constant-velocity smoothness of moving cars (acceleration, yaw rate change, side slip);
-* ``E_size``: a Gaussian prior on dimensions around the mean KITTI car.
+* ``E_size``: a Gaussian prior on dimensions around the mean KITTI car, with the spread of the
+  synthetic cars (per car and frame).
 
 The energy is written once, in torch (float64): :func:`energy` evaluates it for MH (no gradient)
 and for L-BFGS (autograd), so both optimise the same function from the same start.
@@ -42,7 +50,7 @@ from .model import AXIS_SCALE, K_OCC, ZETA_HALF_WIDTH, reflection_constant
 from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, detect, frame_pair
 
 __all__ = ["EnergyConfig", "TERMS", "Window", "Layout", "make_window", "initialise", "unpack", "energy",
-           "energy_terms", "metropolis_hastings", "lbfgs", "hessian_diagonal", "point_cloud_fit", "localization_errors",
+           "energy_terms", "edge_occlusion", "metropolis_hastings", "lbfgs", "hessian_diagonal", "point_cloud_fit", "localization_errors",
            "state_to_numpy"]
 
 #: the energy combinations of Table 4.3: (occlusion in E_track, occlusion in E_detect)
@@ -62,17 +70,20 @@ class EnergyConfig:
     occ_detect: bool = True
     tau_px: float = 4.0  # robust scale of the reprojection error
     rho_bg: float = 16.0 * float(np.log(2.0))  # background cost = ρ(E = τ²); chosen on validation windows
-    c_occ: float = 0.5  # occlusion covariance: ρ_i = Θ × c_occ × box width / height (px)
+    c_occ: float = 1.0  # occlusion covariance: ρ_i = Θ × c_occ × box width / height (px): a hidden edge may lie anywhere in the box
     sigma_acc: float = 0.05  # m per frame², E_dyn
     sigma_yaw_rate: float = 0.02  # rad per frame, E_dyn
     sigma_side: float = 0.05  # m per frame of side slip, E_dyn
-    sigma_dims: tuple = (0.4, 0.1, 0.1)  # E_size
+    sigma_dims: tuple = (0.25, 0.07, 0.07)  # E_size: s.d. of (l, w, h) of the synthetic cars (scenes.make_road_scene)
     n_depth: int = 16  # reflection nodes per (point, car)
     detect_form: str = "inverse"  # "inverse": 1/S' as eq (4.19); "nll": -ln S' 
-    axis_scale: float = AXIS_SCALE
+    axis_scale: float = 1.24  # ellipsoid semi-axes / half-dimensions here (association: AXIS_SCALE); validation windows
     track_norm: str = "background"  # "background": Σ∫aρ + (1 - Σ∫a)⁺ ρ_bg; "assoc": a normalised over cars + background
     bg_mass: float = 0.05  # weight of the background hypothesis in the "assoc" normalisation
     sigma_track_px: float = float(np.sqrt(0.5))  # E_track in units of 2σ² px²; 1/√2 is the thesis' exp(-E) of eq (4.12)
+    edge_samples: tuple = (0.1, 0.3, 0.5, 0.7, 0.9)  # where Θ of eq (4.17) is sampled along each box edge; min over them
+    track_weight: str = "per_car"  # "sum": Σ_j as written in eq (4.15); "per_car": a car-frame's tracks count as ≤ track_cap
+    track_cap: float = 300.0  # "per_car": each of a car-frame's n candidate tracks weighs min(n, track_cap) / n
 
     def with_terms(self, name: str) -> "EnergyConfig":
         occ_t, occ_d = TERMS[name]
@@ -400,7 +411,11 @@ def _tensors(win: Window) -> dict:
     r = np.c_[win.prev, np.ones(len(win.prev))] @ Kinv.T
     r /= np.linalg.norm(r, axis=1, keepdims=True)
     pj, pi = np.nonzero(win.cand)
-    cache = {"K": _t(win.K), "cam_R": _t(win.cam_R), "cam_t": _t(win.cam_t), "cam_yaw": _t(win.cam_yaw),
+    # candidate tracks per (frame pair, car): n_{f,i}
+    N = win.cand.shape[1]
+    key = win.pair_frame[pj] * N + pi
+    n_fi = np.bincount(key, minlength=(int(win.pair_frame.max(initial=0)) + 1) * N)[key].astype(float)
+    cache = {"n_fi": _t(n_fi), "K": _t(win.K), "cam_R": _t(win.cam_R), "cam_t": _t(win.cam_t), "cam_yaw": _t(win.cam_yaw),
              "rays": _t(r), "prev": _t(win.prev), "cur": _t(win.cur), "pair_frame": torch.as_tensor(win.pair_frame),
              "pj": torch.as_tensor(pj), "pi": torch.as_tensor(pi),
              "gA": _t(win.gmm_A), "gmu": _t(win.gmm_mu), "gLam": _t(win.gmm_Lam),
@@ -467,9 +482,42 @@ def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
     mass = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, aw.sum(-1))
     cost = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, (aw * rho).sum(-1))
     unit = 2.0 * cfg.sigma_track_px ** 2
+    if cfg.track_weight == "per_car":
+        # weight of track j: the mean over its candidate cars i of min(n_fi, cap) / n_fi
+        n_fi = T_["n_fi"]
+        wp = torch.clamp(n_fi, max=cfg.track_cap) / n_fi
+        wsum = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, wp)
+        cnt = torch.zeros(n_pts, dtype=r.dtype).index_add(0, pj, torch.ones_like(wp))
+        wj = wsum / torch.clamp(cnt, min=1.0)
+    else:
+        wj = torch.ones(n_pts, dtype=r.dtype)
     if cfg.track_norm == "assoc":
-        return ((cost + cfg.bg_mass * cfg.rho_bg) / (mass + cfg.bg_mass)).sum() / unit
-    return (cost + torch.relu(1.0 - mass) * cfg.rho_bg).sum() / unit
+        return (wj * (cost + cfg.bg_mass * cfg.rho_bg) / (mass + cfg.bg_mass)).sum() / unit
+    return (wj * (cost + torch.relu(1.0 - mass) * cfg.rho_bg)).sum() / unit
+
+
+def edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5, 0.7, 0.9)):
+    """Θ_i of eq (4.17) on the four edges (left, top, right, bottom) of the hypothesised boxes ``box``
+    (D, 4) of cars ``di`` at frames ``dt``: one minus the approximate transmission (eq 4.8) through
+    the *other* cars at the car's mean depth ν_i, at the points ``samples`` (fractions) along each
+    edge, the smallest over them. Returns (D, 4) in [0, 1] (torch)."""
+    fr = torch.as_tensor(samples, dtype=box.dtype)
+    x0, y0, x1, y1 = (box[:, k, None].expand(-1, len(fr)) for k in range(4))
+    xs = x0 + fr * (x1 - x0)
+    ys = y0 + fr * (y1 - y0)
+    edges = torch.stack([torch.stack([x0, ys], -1), torch.stack([xs, y0], -1),
+                         torch.stack([x1, ys], -1), torch.stack([xs, y1], -1)], 1)  # (D, 4, S, 2)
+    nu = torch.linalg.norm(m_c, dim=-1)
+    q = m_c / nu[..., None]
+    kd = np.log(49.0) * torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
+    N = m_c.shape[1]
+    d = edges[:, :, :, None, :] - mu[dt][:, None, None]  # (D, 4, S, N, 2)
+    Lu = torch.sigmoid(K_OCC * (1.0 - torch.einsum("desni,dnij,desnj->desn", d, Ginv[dt], d))) \
+        * ok[dt][:, None, None]
+    Lg = torch.sigmoid(kd[dt] * (nu[dt, di][:, None] - nu[dt]))  # (D, N): occluders in front of ν_i
+    others = (torch.arange(N)[None] != di[:, None])[:, None, None, :]
+    T = torch.prod(torch.where(others, 1.0 - Lu * Lg[:, None, None, :], torch.ones_like(Lu)), dim=-1)
+    return (1.0 - T).min(dim=-1).values
 
 
 def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
@@ -479,19 +527,7 @@ def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: E
     box = _bbox_of_cuboids(m_c[dt, di], R, dims[di], T_["K"], win.size)  # (D, 4)
     Lam = T_["gLam"]
     if cfg.occ_detect:
-        xc, yc = (box[:, 0] + box[:, 2]) / 2, (box[:, 1] + box[:, 3]) / 2
-        edges = torch.stack([torch.stack([box[:, 0], yc], -1), torch.stack([xc, box[:, 1]], -1),
-                             torch.stack([box[:, 2], yc], -1), torch.stack([xc, box[:, 3]], -1)], 1)  # (D, 4, 2)
-        nu = torch.linalg.norm(m_c, dim=-1)
-        q = m_c / nu[..., None]
-        kd = np.log(49.0) * torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
-        N = m_c.shape[1]
-        d = edges[:, :, None, :] - mu[dt][:, None]  # (D, 4, N, 2)
-        Lu = torch.sigmoid(K_OCC * (1.0 - torch.einsum("deni,dnij,denj->den", d, Ginv[dt], d))) * ok[dt][:, None]
-        Lg = torch.sigmoid(kd[dt] * (nu[dt, di][:, None] - nu[dt]))  # (D, N): occluders in front of ν_i
-        others = (torch.arange(N)[None] != di[:, None])[:, None, :]
-        T = torch.prod(torch.where(others, 1.0 - Lu * Lg[:, None, :], torch.ones_like(Lu)), dim=-1)
-        theta = 1.0 - T  # eq (4.17) at the four edges, (D, 4)
+        theta = edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, cfg.edge_samples)  # eq (4.17), (D, 4)
         wh = torch.stack([box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]], -1)[:, [0, 1, 0, 1]]
         rho = cfg.c_occ * theta * wh
         Lam = Lam + (rho[:, :, None] * rho[:, None, :])[:, None]
@@ -593,7 +629,7 @@ def hessian_diagonal(theta, win: Window, layout: Layout, cfg: EnergyConfig = Ene
 
 def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), max_iter: int = 200,
           target: float | None = None, history: int = 20, log_energy: bool = False, precondition: bool = False,
-          min_curvature: float = 1.0):
+          min_curvature: float = 1.0, scales=None):
     """L-BFGS (strong-Wolfe line search, ``torch.optim.LBFGS``) on the same energy, gradients by
     autograd. Stops at ``max_iter`` or once the energy is at most ``target``. Returns the state and
     the trace ``(seconds, best energy)`` per energy evaluation (preconditioning included).
@@ -603,18 +639,27 @@ def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(
     ``min_curvature``): a near car seen by hundreds of tracks and a far one seen by ten differ in
     curvature by four orders of magnitude, and without the rescaling L-BFGS moves only the stiff ones.
 
+    ``scales`` (n,) runs it in ``φ = (θ - θ0) / scales`` instead, e.g. :meth:`Layout.scales`, the
+    units MH's proposals use (metres, radians, log-dimensions).
+
     ``log_energy=True`` minimises ``ln E`` instead: the same minimisers, but a better-conditioned
     function where ``E`` spans many orders of magnitude (the ``1/S'`` form of eq 4.19); the trace
     still records ``E``."""
     th_start = np.asarray(theta0, float)
+    if precondition:
+        h = hessian_diagonal(th_start, win, layout, cfg)
+        scale = 1.0 / np.sqrt(np.maximum(np.abs(h), min_curvature))
+    else:
+        scale = None if scales is None else np.asarray(scales, float)
+    return _lbfgs(win, layout, th_start, cfg, int(max_iter), target, history, log_energy, scale)
+
+
+def _lbfgs(win, layout, th_start, cfg, max_iter, target, history, log_energy, scale):
+    """One L-BFGS run in ``φ`` with ``θ = θ_start + scale ⊙ φ`` (``scale``: None = 1, or per unknown)."""
     t0 = time.perf_counter()
     trace = []
     best = [np.inf, th_start.copy()]
-    if precondition:
-        h = hessian_diagonal(th_start, win, layout, cfg)
-        scale = torch.as_tensor(1.0 / np.sqrt(np.maximum(np.abs(h), min_curvature)))
-    else:
-        scale = torch.ones(len(th_start), dtype=torch.float64)
+    scale = torch.ones(len(th_start), dtype=torch.float64) if scale is None else torch.as_tensor(np.asarray(scale, float))
     base = torch.as_tensor(th_start)
     phi = torch.zeros(len(th_start), dtype=torch.float64, requires_grad=True)
     opt = torch.optim.LBFGS([phi], lr=1.0, max_iter=int(max_iter), history_size=history,

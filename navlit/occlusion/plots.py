@@ -9,7 +9,7 @@ from . import geometry as G
 from . import model as M
 
 __all__ = ["two_ellipsoid_figure", "transmission_figure", "association_figure", "sequence_errors_figure",
-           "energy_trace_figure", "detection_fit_figure", "markdown_table", "road_scene_3d", "scene_image", "label_image"]
+           "energy_trace_figure", "detection_fit_figure", "markdown_table", "localization_verdict", "road_scene_3d", "scene_image", "label_image"]
 
 OBJ_COLORS = ["#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#882255", "#44AA99",
               "#999933", "#AA4499", "#117733", "#332288", "#DDCC77"]
@@ -210,6 +210,39 @@ def markdown_table(header, rows, floatfmt="{:.1f}") -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def localization_verdict(table: dict, thesis: dict) -> str:
+    """The comparisons of §4.5.2 as Markdown bullets, computed from a Table 4.3 result (``table``:
+    method -> {"t", "dim", ...}) beside the thesis' (``thesis``: method -> (t, dim))."""
+    init = table["Initialization"]
+    rows = ("trackNoOcc+detectNoOcc", "trackNoOcc+detect", "track+detectNoOcc", "track+detect")
+
+    def cmp(a, b):
+        return "lower" if a < b else ("equal" if a == b else "higher")
+
+    out = []
+    for m in rows:
+        r, th = table[m], thesis[m]
+        out.append(f"- **{m}** vs the initialisation: translation {r['t']:.2f} m ({cmp(r['t'], init['t'])}; "
+                   f"thesis {th[0]} vs {thesis['Initialization'][0]}), dimensions {r['dim']:.2f} m "
+                   f"({cmp(r['dim'], init['dim'])}; thesis {th[1]} vs {thesis['Initialization'][1]}).")
+    pairs = (("occlusion in both terms", "track+detect", "trackNoOcc+detectNoOcc"),
+             ("occlusion in E_track (same E_detect)", "track+detect", "trackNoOcc+detect"),
+             ("occlusion in E_track (detectNoOcc)", "track+detectNoOcc", "trackNoOcc+detectNoOcc"),
+             ("occlusion in E_detect (same E_track)", "track+detect", "track+detectNoOcc"),
+             ("occlusion in E_detect (trackNoOcc)", "trackNoOcc+detect", "trackNoOcc+detectNoOcc"))
+    for what, a, b in pairs:
+        ra, rb, ta, tb = table[a], table[b], thesis[a], thesis[b]
+        out.append(f"- {what}: {a} vs {b}: translation {ra['t']:.2f} vs {rb['t']:.2f} m "
+                   f"({cmp(ra['t'], rb['t'])}; thesis {ta[0]} vs {tb[0]}, {cmp(ta[0], tb[0])}), dimensions "
+                   f"{ra['dim']:.2f} vs {rb['dim']:.2f} m ({cmp(ra['dim'], rb['dim'])}; thesis {ta[1]} vs {tb[1]}, "
+                   f"{cmp(ta[1], tb[1])}).")
+    best_t = min(rows, key=lambda m: table[m]["t"])
+    best_d = min(rows, key=lambda m: table[m]["dim"])
+    out.append(f"- lowest translation error of the four: **{best_t}** (thesis: track+detect); lowest dimension "
+               f"error: **{best_d}** (thesis: track+detectNoOcc).")
+    return "\n".join(out)
 
 
 def _to_meshcat(p):
