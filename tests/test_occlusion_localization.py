@@ -174,3 +174,88 @@ def test_bad_window_raises():
     tracks = S.simulate_tracks(sc, n_points=50)
     with pytest.raises(ValueError, match="does not fit"):
         Lz.make_window(sc, tracks, 2, 5)
+
+
+# values of `energy` from the implementation before the numba kernels (commit 7800c0f, plain torch),
+# on the module's window at θ0 and at θ0 + 0.05 N(0, 1) (default_rng(7))
+_PREVIOUS_ENERGY = {"track+detect": (4202.854829236473, 5245.018054713864),
+                    "trackNoOcc+detectNoOcc": (4174.11693034618, 5198.172231245804),
+                    "assoc": (3949.420106145606, 5026.986107660191)}
+
+
+def _cfg(name):
+    if name == "assoc":
+        return Lz.EnergyConfig(track_norm="assoc", track_weight="sum")
+    return Lz.EnergyConfig().with_terms(name)
+
+
+@pytest.mark.parametrize("name", sorted(_PREVIOUS_ENERGY))
+def test_energy_equals_the_previous_implementation(window, name):
+    win, theta0, layout = window
+    th1 = theta0 + 0.05 * np.random.default_rng(7).standard_normal(theta0.shape)
+    for th, ref in zip((theta0, th1), _PREVIOUS_ENERGY[name]):
+        assert float(Lz.energy(torch.as_tensor(th), win, layout, _cfg(name))) == pytest.approx(ref, rel=1e-9)
+
+
+def _state_tensors(win, layout, theta, cfg):
+    t = torch.tensor(theta, requires_grad=True)
+    T_ = Lz._tensors(win)
+    pos_w, yaw_w, dims = Lz.unpack(t, layout)
+    m_c, yaw_c = Lz._camera_frame(T_, pos_w, yaw_w)
+    Pinv, R, axes = Lz._ellipsoids(m_c, yaw_c, dims[None], cfg.axis_scale)
+    mu, Ginv, ok = Lz._conics(m_c, R, axes, T_["K"])
+    return t, T_, (m_c, yaw_c, dims, Pinv, mu, Ginv, ok)
+
+
+@pytest.mark.parametrize("name", ["track+detect", "trackNoOcc+detectNoOcc", "assoc"])
+def test_track_kernel_matches_the_torch_reference(window, name):
+    """E_track by the numba kernel (value and gradient) equals the autograd torch expression."""
+    win, theta0, layout = window
+    cfg = _cfg(name)
+    th = theta0 + 0.05 * np.random.default_rng(11).standard_normal(theta0.shape)
+    out = []
+    for fn in (Lz._track_energy_ref, Lz._track_energy):
+        t, T_, a = _state_tensors(win, layout, th, cfg)
+        e = fn(T_, *a, cfg)
+        e.backward()
+        out.append((float(e.detach()), t.grad.numpy().copy()))
+    (e_ref, g_ref), (e_k, g_k) = out
+    assert e_k == pytest.approx(e_ref, rel=1e-12)
+    np.testing.assert_allclose(g_k, g_ref, rtol=0, atol=1e-10 * np.abs(g_ref).max())
+
+
+def test_edge_occlusion_kernel_matches_the_torch_reference(window):
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig()
+    th = theta0 + 0.1 * np.random.default_rng(12).standard_normal(theta0.shape)
+    w = torch.as_tensor(np.random.default_rng(13).standard_normal((len(win.det_car), 4)))
+    out = []
+    for fn in (Lz._edge_occlusion_ref, Lz.edge_occlusion):
+        t, T_, (m_c, yaw_c, dims, Pinv, mu, Ginv, ok) = _state_tensors(win, layout, th, cfg)
+        di, dt = T_["det_car"], T_["det_frame"]
+        box = Lz._bbox_of_cuboids(m_c[dt, di], Lz._yaw_R(yaw_c[dt, di]), dims[di], T_["K"], win.size)
+        theta = fn(box, m_c, Pinv, mu, Ginv, ok, di, dt, cfg.edge_samples)
+        (theta * w).sum().backward()
+        out.append((theta.detach().numpy(), t.grad.numpy().copy()))
+    np.testing.assert_allclose(out[1][0], out[0][0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(out[1][1], out[0][1], rtol=0, atol=1e-10 * np.abs(out[0][1]).max())
+
+
+def test_kernels_reject_bad_shapes(window):
+    from navlit.occlusion import track_kernel as TK
+
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig()
+    t, T_, (m_c, yaw_c, dims, Pinv, mu, Ginv, ok) = _state_tensors(win, layout, theta0, cfg)
+    kd = nu = torch.ones(yaw_c.shape, dtype=torch.float64)
+    args = (m_c, yaw_c, Pinv, mu, Ginv, ok, kd, nu, T_["K"], 10.0, 0.1, 1.0, 16, 4.0, True)
+    with pytest.raises(ValueError, match="Pinv"):
+        TK.track_rows(T_["rows"], m_c, yaw_c, Pinv[..., :2], *args[3:])
+    with pytest.raises(ValueError, match="n must be"):
+        TK.track_rows(T_["rows"], *args[:12], 0, 4.0, True)
+    rows = dict(T_["rows"], j=T_["rows"]["j"][::-1].copy())
+    with pytest.raises(ValueError, match="non-decreasing"):
+        TK.track_sum(rows, np.ones(len(win.prev)), 1.0, *args)
+    with pytest.raises(ValueError, match="samples"):
+        TK.edge_theta(torch.zeros(2, 4), mu, Ginv, ok, torch.zeros(2, yaw_c.shape[1]), np.zeros(2, int),
+                      np.zeros(2, int), (), 10.0)

@@ -245,23 +245,30 @@ class Layout:
         return s
 
 
+def _unpack_index(layout: Layout):
+    """Gather indices of x, z, ω (L, N) into ``[θ, static yaws]`` (cached on the layout)."""
+    cache = getattr(layout, "_gather", None)
+    if cache is not None and cache[0] == layout.size:
+        return cache[1]
+    L, N = layout.n_frames, len(layout.dynamic)
+    ix, iz, iw = (np.zeros((L, N), np.int64) for _ in range(3))
+    for i, d in enumerate(layout.dynamic):
+        o = int(layout.offsets[i])
+        if d:
+            ix[:, i], iz[:, i], iw[:, i] = o + 3 * np.arange(L), o + 1 + 3 * np.arange(L), o + 2 + 3 * np.arange(L)
+        else:
+            ix[:, i], iz[:, i], iw[:, i] = o, o + 1, layout.size + i
+    idx = torch.as_tensor(np.stack([ix, iz, iw]))
+    layout._gather = (layout.size, idx)
+    return idx
+
+
 def unpack(theta, layout: Layout):
     """θ → world positions (L, N, 3) (on the road), yaws (L, N), dimensions (N, 3); torch in, torch out."""
     L, N = layout.n_frames, len(layout.dynamic)
     dims = torch.as_tensor(MEAN_CAR_DIMS, dtype=theta.dtype) * torch.exp(theta[:3 * N].reshape(N, 3))
-    xs, zs, ws = [], [], []
-    for i, d in enumerate(layout.dynamic):
-        o = int(layout.offsets[i])
-        if d:
-            blk = theta[o:o + 3 * L].reshape(L, 3)
-            xs.append(blk[:, 0])
-            zs.append(blk[:, 1])
-            ws.append(blk[:, 2])
-        else:
-            xs.append(theta[o].expand(L))
-            zs.append(theta[o + 1].expand(L))
-            ws.append(torch.full((L,), float(layout.static_yaw[i]), dtype=theta.dtype))
-    x, z, yaw = torch.stack(xs, 1), torch.stack(zs, 1), torch.stack(ws, 1)
+    ext = torch.cat([theta, torch.as_tensor(np.asarray(layout.static_yaw, float), dtype=theta.dtype)])
+    x, z, yaw = ext[_unpack_index(layout)]
     y = (G.CAMERA_HEIGHT - dims[:, 2] / 2).expand(L, N)
     return torch.stack([x, y, z], -1), yaw, dims
 
@@ -419,13 +426,19 @@ def _tensors(win: Window) -> dict:
              "rays": _t(r), "prev": _t(win.prev), "cur": _t(win.cur), "pair_frame": torch.as_tensor(win.pair_frame),
              "pj": torch.as_tensor(pj), "pi": torch.as_tensor(pi),
              "gA": _t(win.gmm_A), "gmu": _t(win.gmm_mu), "gLam": _t(win.gmm_Lam),
-             "det_car": torch.as_tensor(win.det_car), "det_frame": torch.as_tensor(win.det_frame)}
+             "det_car": torch.as_tensor(win.det_car), "det_frame": torch.as_tensor(win.det_frame),
+             # per (track, candidate car) row, for the E_track kernel
+             "rows": {"f": np.ascontiguousarray(win.pair_frame[pj], np.int64), "pi": np.ascontiguousarray(pi, np.int64),
+                      "r": np.ascontiguousarray(r[pj]), "px": np.ascontiguousarray(win.prev[pj], np.float64),
+                      "cur": np.ascontiguousarray(win.cur[pj], np.float64), "j": np.ascontiguousarray(pj, np.int64)}}
     win._torch = cache
     return cache
 
 
-def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
-    """E_track of eq (4.15) summed over the window's frame pairs."""
+def _track_energy_ref(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
+    """E_track of eq (4.15) summed over the window's frame pairs: the plain torch expression (autograd),
+    the reference for the kernel :func:`navlit.occlusion.track_kernel.track_rows` that
+    :func:`_track_energy` uses."""
     k = K_OCC
     h = ZETA_HALF_WIDTH / k
     ck = reflection_constant(k)
@@ -496,11 +509,59 @@ def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
     return (wj * (cost + torch.relu(1.0 - mass) * cfg.rho_bg)).sum() / unit
 
 
-def edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5, 0.7, 0.9)):
+def _track_weights(T_, cfg: EnergyConfig):
+    """Per-track weights of the sum over tracks (theta-independent; cached per window and config)."""
+    key = ("wj", cfg.track_weight, cfg.track_cap)
+    if key not in T_:
+        pj = T_["pj"]
+        n_pts = T_["prev"].shape[0]
+        if cfg.track_weight == "per_car":
+            # weight of track j: the mean over its candidate cars i of min(n_fi, cap) / n_fi
+            n_fi = T_["n_fi"]
+            wp = torch.clamp(n_fi, max=cfg.track_cap) / n_fi
+            wsum = torch.zeros(n_pts, dtype=torch.float64).index_add(0, pj, wp)
+            cnt = torch.zeros(n_pts, dtype=torch.float64).index_add(0, pj, torch.ones_like(wp))
+            T_[key] = wsum / torch.clamp(cnt, min=1.0)
+        else:
+            T_[key] = torch.ones(n_pts, dtype=torch.float64)
+    return T_[key]
+
+
+def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
+    """E_track of eq (4.15) summed over the window's frame pairs: the per-(track, car) sums over the
+    reflection nodes in one numba kernel with its exact gradient (:func:`~navlit.occlusion.track_kernel.track_sum`,
+    value and gradient in one pass; ``track_rows`` for the "assoc" form), the same values as
+    :func:`_track_energy_ref`."""
+    from .track_kernel import track_rows, track_sum
+
+    k = K_OCC
+    if cfg.occ_track:
+        nu = torch.linalg.norm(m_c, dim=-1)  # (L, N)
+        q = m_c / nu[..., None]
+        rr = 1.0 / torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
+        kd = np.log(49.0) / rr
+    else:
+        nu = kd = torch.zeros(m_c.shape[:2], dtype=m_c.dtype)
+    unit = 2.0 * cfg.sigma_track_px ** 2
+    wj = _track_weights(T_, cfg)
+    args = (m_c, yaw_c, Pinv, mu, Ginv, ok, kd, nu, T_["K"], k, ZETA_HALF_WIDTH / k, reflection_constant(k), cfg.n_depth,
+            cfg.tau_px, cfg.occ_track)
+    if cfg.track_norm != "assoc":
+        return track_sum(T_["rows"], wj.numpy(), cfg.rho_bg, *args) / unit
+    mass_p, cost_p = track_rows(T_["rows"], *args)
+    pj = T_["pj"]
+    n_pts = T_["prev"].shape[0]
+    mass = torch.zeros(n_pts, dtype=m_c.dtype).index_add(0, pj, mass_p)
+    cost = torch.zeros(n_pts, dtype=m_c.dtype).index_add(0, pj, cost_p)
+    return (wj * (cost + cfg.bg_mass * cfg.rho_bg) / (mass + cfg.bg_mass)).sum() / unit
+
+
+def _edge_occlusion_ref(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5, 0.7, 0.9)):
     """Θ_i of eq (4.17) on the four edges (left, top, right, bottom) of the hypothesised boxes ``box``
     (D, 4) of cars ``di`` at frames ``dt``: one minus the approximate transmission (eq 4.8) through
     the *other* cars at the car's mean depth ν_i, at the points ``samples`` (fractions) along each
-    edge, the smallest over them. Returns (D, 4) in [0, 1] (torch)."""
+    edge, the smallest over them. Returns (D, 4) in [0, 1] (torch). The plain torch expression, the
+    reference for :func:`edge_occlusion`."""
     fr = torch.as_tensor(samples, dtype=box.dtype)
     x0, y0, x1, y1 = (box[:, k, None].expand(-1, len(fr)) for k in range(4))
     xs = x0 + fr * (x1 - x0)
@@ -512,12 +573,30 @@ def edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5,
     kd = np.log(49.0) * torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
     N = m_c.shape[1]
     d = edges[:, :, :, None, :] - mu[dt][:, None, None]  # (D, 4, S, N, 2)
-    Lu = torch.sigmoid(K_OCC * (1.0 - torch.einsum("desni,dnij,desnj->desn", d, Ginv[dt], d))) \
-        * ok[dt][:, None, None]
+    Gd = Ginv[dt][:, None, None]  # (D, 1, 1, N, 2, 2)
+    d0, d1 = d[..., 0], d[..., 1]
+    quad = Gd[..., 0, 0] * d0 * d0 + (Gd[..., 0, 1] + Gd[..., 1, 0]) * d0 * d1 + Gd[..., 1, 1] * d1 * d1
+    Lu = torch.sigmoid(K_OCC * (1.0 - quad)) * ok[dt][:, None, None]
     Lg = torch.sigmoid(kd[dt] * (nu[dt, di][:, None] - nu[dt]))  # (D, N): occluders in front of ν_i
     others = (torch.arange(N)[None] != di[:, None])[:, None, None, :]
     T = torch.prod(torch.where(others, 1.0 - Lu * Lg[:, None, None, :], torch.ones_like(Lu)), dim=-1)
     return (1.0 - T).min(dim=-1).values
+
+
+def edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5, 0.7, 0.9)):
+    """Θ_i of eq (4.17) on the four edges (left, top, right, bottom) of the hypothesised boxes ``box``
+    (D, 4) of cars ``di`` at frames ``dt``: one minus the approximate transmission (eq 4.8) through
+    the *other* cars at the car's mean depth ν_i, at the points ``samples`` (fractions) along each
+    edge, the smallest over them. Returns (D, 4) in [0, 1] (torch; the products over cars in a numba
+    kernel with its exact gradient, :func:`~navlit.occlusion.track_kernel.edge_theta`; the same values
+    as :func:`_edge_occlusion_ref`)."""
+    from .track_kernel import edge_theta
+
+    nu = torch.linalg.norm(m_c, dim=-1)
+    q = m_c / nu[..., None]
+    kd = np.log(49.0) * torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
+    Lg = torch.sigmoid(kd[dt] * (nu[dt, di][:, None] - nu[dt]))  # (D, N): occluders in front of ν_i
+    return edge_theta(box, mu, Ginv, ok, Lg, di, dt, samples, K_OCC)
 
 
 def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
@@ -551,15 +630,17 @@ def energy_terms(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyC
            torch.zeros((), dtype=theta.dtype),
            "detect": _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win, cfg)}
     dyn = torch.zeros((), dtype=theta.dtype)
-    for i, d in enumerate(layout.dynamic):
-        if d and layout.n_frames >= 3:
-            p = pos_w[:, i, [0, 2]]
-            acc = p[2:] - 2 * p[1:-1] + p[:-2]
-            dw = yaw_w[1:, i] - yaw_w[:-1, i]
-            v = p[1:] - p[:-1]
-            side = v[:, 0] * torch.cos(yaw_w[:-1, i]) - v[:, 1] * torch.sin(yaw_w[:-1, i])
-            dyn = dyn + (acc ** 2).sum() / cfg.sigma_acc ** 2 + (dw ** 2).sum() / cfg.sigma_yaw_rate ** 2 \
-                + (side ** 2).sum() / cfg.sigma_side ** 2
+    dmask = np.asarray(layout.dynamic, bool)
+    if dmask.any() and layout.n_frames >= 3:
+        di = torch.as_tensor(np.flatnonzero(dmask))
+        p = pos_w[:, di][..., [0, 2]]  # (L, Nd, 2)
+        w = yaw_w[:, di]
+        acc = p[2:] - 2 * p[1:-1] + p[:-2]
+        dw = w[1:] - w[:-1]
+        v = p[1:] - p[:-1]
+        side = v[..., 0] * torch.cos(w[:-1]) - v[..., 1] * torch.sin(w[:-1])
+        dyn = (acc ** 2).sum() / cfg.sigma_acc ** 2 + (dw ** 2).sum() / cfg.sigma_yaw_rate ** 2 \
+            + (side ** 2).sum() / cfg.sigma_side ** 2
     out["dyn"] = dyn
     sd = torch.as_tensor(cfg.sigma_dims, dtype=theta.dtype)
     out["size"] = layout.n_frames * (((dims - torch.as_tensor(MEAN_CAR_DIMS, dtype=theta.dtype)) / sd) ** 2).sum()
