@@ -375,13 +375,9 @@ def _conics(m, R, axes, K):
     zmin = m[..., 2] - torch.sqrt(S[..., 2, 2])
     ok = zmin > 0.3
     mm = torch.where(ok[..., None], m, m + torch.tensor([0.0, 0.0, 100.0], dtype=m.dtype))  # keep algebra finite
-    Qs = torch.zeros(m.shape[:-1] + (4, 4), dtype=m.dtype)
-    Qs[..., :3, :3] = S - mm[..., :, None] * mm[..., None, :]
-    Qs[..., :3, 3] = -mm
-    Qs[..., 3, :3] = -mm
-    Qs[..., 3, 3] = -1.0
-    P = torch.cat([K, torch.zeros(3, 1, dtype=K.dtype)], 1)
-    C = torch.einsum("ij,...jk,lk->...il", P, Qs, P)
+    # C = P Q* Pᵀ with P = [K | 0] and Q* = [[S − m mᵀ, −m], [−mᵀ, −1]]: the last row and column of Q*
+    # meet P's zero column, so C = K (S − m mᵀ) Kᵀ
+    C = torch.einsum("ij,...jk,lk->...il", K, S - mm[..., :, None] * mm[..., None, :], K)
     C = C / -C[..., 2:3, 2:3]
     mu = -C[..., :2, 2]
     Gam = C[..., :2, :2] + mu[..., :, None] * mu[..., None, :]
