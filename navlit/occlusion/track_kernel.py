@@ -411,7 +411,8 @@ def track_sum(rows: dict, wj, rho_bg: float, m_c, yaw_c, Pinv, mu, Ginv, ok, kd,
 
 # ----------------------------------------------------------------------------- Θ on box edges, eq (4.17)
 @numba.njit(cache=True)
-def _edge_theta(box, mu, Ginv, okf, Lg, di, dt, fr, k, want_grad, g_theta, theta, G_box, G_mu, G_G, G_Lg):
+def _edge_theta(box, mu, Ginv, okf, Lg, di, dt, fr, k, want_grad, g_theta, theta, sbest, G_box, G_mu, G_G, G_Lg):
+    """Forward: Θ (D, 4) and the least sample ``sbest``; ``want_grad``: the gradient at ``sbest``."""
     D = box.shape[0]
     N = mu.shape[1]
     S = len(fr)
@@ -423,25 +424,29 @@ def _edge_theta(box, mu, Ginv, okf, Lg, di, dt, fr, k, want_grad, g_theta, theta
         t = dt[d]
         x0, y0, x1, y1 = box[d, 0], box[d, 1], box[d, 2], box[d, 3]
         for e in range(4):
-            best = np.inf
-            sb = 0
-            for s in range(S):
-                px, py = _edge_point(e, s, fr, x0, y0, x1, y1)
-                T = 1.0
-                for n in range(N):
-                    if n == di[d]:
-                        continue
-                    d0 = px - mu[t, n, 0]
-                    d1 = py - mu[t, n, 1]
-                    G = Ginv[t, n]
-                    u = G[0, 0] * d0 * d0 + (G[0, 1] + G[1, 0]) * d0 * d1 + G[1, 1] * d1 * d1
-                    T *= 1.0 - _sig(k * (1.0 - u)) * okf[t, n] * Lg[d, n]
-                v = 1.0 - T
-                if v < best:
-                    best = v
-                    sb = s
-            theta[d, e] = best
-            if not want_grad or g_theta[d, e] == 0.0:
+            if not want_grad:
+                best = np.inf
+                sb = 0
+                for s in range(S):
+                    px, py = _edge_point(e, s, fr, x0, y0, x1, y1)
+                    T = 1.0
+                    for n in range(N):
+                        if n == di[d]:
+                            continue
+                        d0 = px - mu[t, n, 0]
+                        d1 = py - mu[t, n, 1]
+                        G = Ginv[t, n]
+                        u = G[0, 0] * d0 * d0 + (G[0, 1] + G[1, 0]) * d0 * d1 + G[1, 1] * d1 * d1
+                        T *= 1.0 - _sig(k * (1.0 - u)) * okf[t, n] * Lg[d, n]
+                    v = 1.0 - T
+                    if v < best:
+                        best = v
+                        sb = s
+                theta[d, e] = best
+                sbest[d, e] = sb
+                continue
+            sb = sbest[d, e]
+            if g_theta[d, e] == 0.0:
                 continue
             # gradient at the least sample (where torch's min sends it)
             px, py = _edge_point(e, sb, fr, x0, y0, x1, y1)
@@ -516,19 +521,20 @@ class _EdgeTheta(torch.autograd.Function):
     def forward(ctx, box, mu, Ginv, Lg, okf, di, dt, fr, k):
         arrs = [_np(t) for t in (box, mu, Ginv, Lg)]
         theta = np.zeros((box.shape[0], 4))
+        sbest = np.zeros((box.shape[0], 4), np.int64)
         z2 = np.zeros((1, 1))
-        _edge_theta(arrs[0], arrs[1], arrs[2], okf, arrs[3], di, dt, fr, k, False, z2, theta, z2,
+        _edge_theta(arrs[0], arrs[1], arrs[2], okf, arrs[3], di, dt, fr, k, False, z2, theta, sbest, z2,
                     np.zeros((1, 1, 2)), np.zeros((1, 1, 2, 2)), z2)
-        ctx.arrs, ctx.rest = arrs, (okf, di, dt, fr, k)
+        ctx.arrs, ctx.rest = arrs, (okf, di, dt, fr, k, sbest)
         return torch.from_numpy(theta)
 
     @staticmethod
     def backward(ctx, g):
         arrs = ctx.arrs
-        okf, di, dt, fr, k = ctx.rest
+        okf, di, dt, fr, k, sbest = ctx.rest
         grads = [np.zeros_like(a) for a in arrs]
         _edge_theta(arrs[0], arrs[1], arrs[2], okf, arrs[3], di, dt, fr, k, True, _np(g), np.zeros_like(arrs[0]),
-                    grads[0], grads[1], grads[2], grads[3])
+                    sbest, grads[0], grads[1], grads[2], grads[3])
         return (*[torch.from_numpy(a) for a in grads], None, None, None, None, None)
 
 
