@@ -37,10 +37,9 @@ def _track_rows(f, pi, r, px, cur, m_c, yaw_c, Pinv, mu, Ginv, okf, kd, nu, K, k
     N = m_c.shape[1]
     ndir = 2 if fused else 1
     acc = np.zeros((2, 9))
-    gmv = np.zeros(2)
-    gcv = np.zeros(2)
     mass_j = 0.0
     Cw = 2.0 * k * k / ck
+    inv_n = 1.0 / n
     Lu = np.zeros(N)
     sgu = np.zeros(N)
     Lg = np.zeros(N)
@@ -69,6 +68,8 @@ def _track_rows(f, pi, r, px, cur, m_c, yaw_c, Pinv, mu, Ginv, okf, kd, nu, K, k
         b = r0 * Pm0 + r1 * Pm1 + r2 * Pm2
         c0 = m0[0] * Pm0 + m0[1] * Pm1 + m0[2] * Pm2
         ls = b / A
+        iA = 1.0 / A
+        isA = np.sqrt(iA)
         zraw = c0 - b * ls
         zmin = zraw if zraw > 0.0 else 0.0
         lo = zmin if zmin > 1.0 - h else 1.0 - h
@@ -109,13 +110,15 @@ def _track_rows(f, pi, r, px, cur, m_c, yaw_c, Pinv, mu, Ginv, okf, kd, nu, K, k
         sc = 0.0
         # gradient accumulators of this row, per cotangent direction:
         # [gls, gA, gzmin, SY0, SY1, SY2, SL0, SL1, SL2]
-        acc[:] = 0.0
         oacc[:, :na, :] = 0.0
+        s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+        u0 = u1 = u2 = 0.0
+        gm0 = gc0 = 0.0
         if want_grad:
             if fused:
-                gmv[0], gcv[0], gmv[1], gcv[1] = 0.0, wj[pj[p]], 1.0, 0.0
+                gm0, gc0 = 0.0, wj[pj[p]]
             else:
-                gmv[0], gcv[0] = gm[p], gc[p]
+                gm0, gc0 = gm[p], gc[p]
         for s in range(n):
             cs = (s + 0.5) / n
             zeta = lo + cs * width
@@ -161,10 +164,11 @@ def _track_rows(f, pi, r, px, cur, m_c, yaw_c, Pinv, mu, Ginv, okf, kd, nu, K, k
             dwidth = -ind_w * dlo
             dgz = (1.0 - 2.0 * sg) * (-k * g)
             # dw/dzmin through ζ, width and dz; dλ/dzmin through dz (d sqrt(dz/A) / d dz = 0.5 / (A sq))
-            Fw_z = Cw * (2.0 * g * dgz * sdz * wn * dzeta + g * g * sdz / n * dwidth
-                         + g * g * (0.5 / sdz) * wn * ddz * (dzeta - 1.0))
-            Fl_z = -0.5 / (A * sq) * ddz * (dzeta - 1.0)
-            Fl_A = 0.5 * sq / A
+            isd = 1.0 / sdz
+            Fw_z = Cw * (2.0 * g * dgz * sdz * wn * dzeta + g * g * sdz * inv_n * dwidth
+                         + g * g * 0.5 * isd * wn * ddz * (dzeta - 1.0))
+            Fl_z = -0.5 * isd * isA * ddz * (dzeta - 1.0)  # 1 / (A sq) = 1 / (sqrt(dz) sqrt(A))
+            Fl_A = 0.5 * sq * iA
             # ρ(E(Y(λ))): dρ/dY
             iz = 1.0 / z
             q_ = 1.0 / (1.0 + E / tau2)
@@ -185,31 +189,41 @@ def _track_rows(f, pi, r, px, cur, m_c, yaw_c, Pinv, mu, Ginv, okf, kd, nu, K, k
                     Fo[a] = 0.0
                     Ho[a] = 0.0
                 SF += Fo[a] * kd[t0, l]
-            for dd in range(ndir):
-                G_aw = gmv[dd] + gcv[dd] * rho
-                G_rho = gcv[dd] * aw
-                G_w = G_aw * T
-                G_T = G_aw * w
-                if G_rho != 0.0:
-                    acc[dd, 3] += G_rho * e0
-                    acc[dd, 4] += G_rho * e1
-                    acc[dd, 5] += G_rho * e2
-                    acc[dd, 6] += G_rho * e0 * lam
-                    acc[dd, 7] += G_rho * e1 * lam
-                    acc[dd, 8] += G_rho * e2 * lam
-                G_lam = G_rho * eR + G_T * SF
-                if G_T != 0.0:
-                    for a in range(na):
-                        oacc[dd, a, 0] += G_T * Fo[a] * lam
-                        oacc[dd, a, 1] += G_T * Fo[a]
-                        oacc[dd, a, 2] += G_T * Ho[a]
-                acc[dd, 0] += G_lam
-                acc[dd, 1] += G_lam * Fl_A
-                acc[dd, 2] += G_w * Fw_z + G_lam * Fl_z
+            # direction 0: the cotangents (gm, gc); direction 1 (fused): gm = 1, gc = 0 (no ρ path)
+            G_aw = gm0 + gc0 * rho
+            G_rho = gc0 * aw
+            G_T = G_aw * w
+            s3 += G_rho * e0
+            s4 += G_rho * e1
+            s5 += G_rho * e2
+            s6 += G_rho * e0 * lam
+            s7 += G_rho * e1 * lam
+            s8 += G_rho * e2 * lam
+            G_lam = G_rho * eR + G_T * SF
+            s0 += G_lam
+            s1 += G_lam * Fl_A
+            s2 += G_aw * T * Fw_z + G_lam * Fl_z
+            for a in range(na):
+                oacc[0, a, 0] += G_T * Fo[a] * lam
+                oacc[0, a, 1] += G_T * Fo[a]
+                oacc[0, a, 2] += G_T * Ho[a]
+            if fused:
+                G_lam1 = w * SF
+                u0 += G_lam1
+                u1 += G_lam1 * Fl_A
+                u2 += T * Fw_z + G_lam1 * Fl_z
+                for a in range(na):
+                    oacc[1, a, 0] += w * Fo[a] * lam
+                    oacc[1, a, 1] += w * Fo[a]
+                    oacc[1, a, 2] += w * Ho[a]
         mass[p] = sm
         cost[p] = sc
         if not want_grad:
             continue
+        acc[0, 0], acc[0, 1], acc[0, 2], acc[0, 3], acc[0, 4] = s0, s1, s2, s3, s4
+        acc[0, 5], acc[0, 6], acc[0, 7], acc[0, 8] = s5, s6, s7, s8
+        acc[1, 0], acc[1, 1], acc[1, 2] = u0, u1, u2
+        acc[1, 3:] = 0.0
         for dd in range(ndir):
             for a in range(na):
                 l = act[a]
