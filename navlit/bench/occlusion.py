@@ -6,8 +6,10 @@
   reference on the same input, same process.
 * ``mh_s_to_energy`` — seconds Metropolis–Hastings (the thesis' inference: Gaussian proposals, one
   car per step) needs to reach its final best energy on one window; ``fast_s_to_energy`` — seconds
-  L-BFGS (torch autograd) needs to reach that same energy from the same start. Both evaluate the
-  same function, ``navlit.occlusion.localization.energy`` ("track+detect", float64, one thread).
+  L-BFGS needs to reach that same energy from the same start. Both evaluate the same function,
+  ``navlit.occlusion.localization.energy`` ("track+detect", float64, one thread); its gradient comes
+  from torch autograd and, for E_track and the edge occlusion Θ, from the numba kernels' exact
+  gradients (``navlit.occlusion.track_kernel``, computed in the same pass as the value).
   The fast optimiser minimises ``ln E`` (same minimisers; ``1/S'`` of eq 4.19 makes ``E`` span seven
   orders of magnitude from the initialisation) in the units of MH's proposal scales
   (``Layout.scales``: the same per-unknown knowledge MH is given); ``fast_plain_s_to_energy`` is
@@ -95,7 +97,7 @@ def run(quick: bool = False) -> list[dict]:
     rows += [
         {"metric": "mh_s_to_energy", "value": mh_s, "unit": "s", "case": f"{n_iter} MH steps; {case}",
          "energy": e_mh, "evaluations": int(n_iter + 1)},
-        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E in MH's proposal units, autograd",
+        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E in MH's proposal units, exact gradient (autograd + kernels)",
          "reached": reached, "evaluations": n_fast, "peer": "MH", "ratio": mh_s / fast_s if reached else None},
         {"metric": "mh_over_fast_speedup", "value": mh_s / fast_s if reached else float("nan"), "unit": "x",
          "target": ">= 50"},

@@ -352,7 +352,7 @@ def _t(x, dtype=torch.float64):
 def _yaw_R(w):
     c, s = torch.cos(w), torch.sin(w)
     z, o = torch.zeros_like(w), torch.ones_like(w)
-    return torch.stack([torch.stack([c, z, s], -1), torch.stack([z, o, z], -1), torch.stack([-s, z, c], -1)], -2)
+    return torch.stack([c, z, s, z, o, z, -s, z, c], -1).reshape(w.shape + (3, 3))
 
 
 def _camera_frame(win_t, pos_w, yaw_w):
