@@ -16,41 +16,9 @@ import numpy as np
 
 from .factors import _as_flat_map, _factor_energies, factor_tables
 from .graph import check_graph
-from .mh import _first_positions
+from .mh import _first_positions, _flip_delta
 
 __all__ = ["local_search", "local_search_reference", "LocalSearch", "icm"]
-
-
-@numba.njit(cache=True, inline="always")
-def _flip_delta(i, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos, newfirst, newe):
-    """Energy change of flipping cell ``i``; the factors' new first-occupied positions and energies
-    go to ``newfirst`` / ``newe`` (one entry per edge of ``i``)."""
-    e0 = cell_ptr[i]
-    dE = 0.0
-    to_occ = x[i] == 0
-    for t in range(cell_ptr[i + 1] - e0):
-        f = cell_factor[e0 + t]
-        p = cell_pos[e0 + t]
-        cur = first[f]
-        nf = cur
-        if to_occ:
-            if p < cur:
-                nf = p
-        elif p == cur:  # the first occupied cell is freed: the next occupied one (or none)
-            s = ptr[f]
-            n = ptr[f + 1] - s
-            nf = n
-            for q in range(p + 1, n):
-                if x[cells[s + q]]:
-                    nf = q
-                    break
-        newfirst[t] = nf
-        if nf != cur:
-            s = ptr[f]
-            new_e = thf[s + nf] if nf < ptr[f + 1] - s else thn[f]
-            newe[t] = new_e
-            dE += new_e - ef[f]
-    return dE
 
 
 @numba.njit(cache=True)

@@ -36,6 +36,38 @@ def _first_positions(ptr, cells, x, first):
                 break
 
 
+@numba.njit(cache=True, inline="always")
+def _flip_delta(i, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos, newfirst, newe):
+    """Energy change of flipping cell ``i``; the factors' new first-occupied positions and energies
+    go to ``newfirst`` / ``newe`` (one entry per edge of ``i``)."""
+    e0 = cell_ptr[i]
+    dE = 0.0
+    to_occ = x[i] == 0
+    for t in range(cell_ptr[i + 1] - e0):
+        f = cell_factor[e0 + t]
+        p = cell_pos[e0 + t]
+        cur = first[f]
+        nf = cur
+        if to_occ:
+            if p < cur:
+                nf = p
+        elif p == cur:  # the first occupied cell is freed: the next occupied one (or none)
+            s = ptr[f]
+            n = ptr[f + 1] - s
+            nf = n
+            for q in range(p + 1, n):
+                if x[cells[s + q]]:
+                    nf = q
+                    break
+        newfirst[t] = nf
+        if nf != cur:
+            s = ptr[f]
+            new_e = thf[s + nf] if nf < ptr[f + 1] - s else thn[f]
+            newe[t] = new_e
+            dE += new_e - ef[f]
+    return dE
+
+
 @numba.njit(cache=True)
 def _mh_chain(n_steps, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos,
               heat, in_heat, p_heat, n_cells, maxdeg, temperature):
@@ -62,30 +94,7 @@ def _mh_chain(n_steps, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor
             x[i] ^= 1
             accepted += 1
             continue
-        dE = 0.0
-        to_occ = x[i] == 0
-        for t in range(deg):
-            f = cell_factor[e0 + t]
-            p = cell_pos[e0 + t]
-            cur = first[f]
-            nf = cur
-            if to_occ:
-                if p < cur:
-                    nf = p
-            elif p == cur:
-                s = ptr[f]
-                n = ptr[f + 1] - s
-                nf = n
-                for q in range(p + 1, n):
-                    if x[cells[s + q]]:
-                        nf = q
-                        break
-            newfirst[t] = nf
-            if nf != cur:
-                s = ptr[f]
-                new_e = thf[s + nf] if nf < ptr[f + 1] - s else thn[f]
-                newe[t] = new_e
-                dE += new_e - ef[f]
+        dE = _flip_delta(i, x, first, ef, ptr, cells, thf, thn, cell_ptr, cell_factor, cell_pos, newfirst, newe)
         # Metropolis acceptance, eq (2.16)/(2.18): accept if a >= 1 or a >= q
         if dE <= 0.0 or np.random.random() < np.exp(-dE / temperature):
             x[i] ^= 1
