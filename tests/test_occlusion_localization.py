@@ -259,3 +259,43 @@ def test_kernels_reject_bad_shapes(window):
     with pytest.raises(ValueError, match="samples"):
         TK.edge_theta(torch.zeros(2, 4), mu, Ginv, ok, torch.zeros(2, yaw_c.shape[1]), np.zeros(2, int),
                       np.zeros(2, int), (), 10.0)
+
+
+@pytest.mark.parametrize("name", ["track+detect", "trackNoOcc+detectNoOcc", "trackNoOcc+detect", "nll", "assoc"])
+def test_energy_kernels_match_the_torch_reference(window, name):
+    """The kernel energy (geometry, E_track, E_detect in numba) equals the all-torch expression, with its gradient."""
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig(detect_form="nll") if name == "nll" else _cfg(name)
+    th = theta0 + 0.05 * np.random.default_rng(17).standard_normal(theta0.shape)
+    out = []
+    for ref in (True, False):
+        t = torch.tensor(th, requires_grad=True)
+        terms = Lz.energy_terms(t, win, layout, cfg, reference=ref)
+        sum(terms.values()).backward()
+        out.append(({k: float(v.detach()) for k, v in terms.items()}, t.grad.numpy().copy()))
+    (e_ref, g_ref), (e_k, g_k) = out
+    for key in e_ref:
+        assert e_k[key] == pytest.approx(e_ref[key], rel=1e-12, abs=1e-300)
+    np.testing.assert_allclose(g_k, g_ref, rtol=0, atol=1e-11 * np.abs(g_ref).max())
+
+
+def test_frame_kernels_reject_bad_input(window):
+    from navlit.occlusion import frame_kernel as FK
+
+    win, theta0, layout = window
+    t, T_, (m_c, yaw_c, dims, Pinv, mu, Ginv, ok) = _state_tensors(win, layout, theta0, Lz.EnergyConfig())
+    with pytest.raises(ValueError, match="dims"):
+        FK.geometry(m_c, yaw_c, dims[:, :2], T_["K"], 1.0)
+    with pytest.raises(ValueError, match="scale"):
+        FK.geometry(m_c, yaw_c, dims, T_["K"], 0.0)
+    kd = nu = torch.ones(yaw_c.shape, dtype=torch.float64)
+    args = (m_c, yaw_c, dims, mu, Ginv, ok, kd, nu, T_["det_car_np"], T_["det_frame_np"], T_["K"], win.size,
+            T_["gA_np"], T_["gmu_np"], T_["gLamInv"], (0.5,), 10.0, True, 1.0)
+    with pytest.raises(ValueError, match="form"):
+        FK.detect_energy(*args, form="log")
+    with pytest.raises(ValueError, match="gmm_A"):
+        FK.detect_energy(*args[:12], T_["gA_np"][:, :1], *args[13:])
+    with pytest.raises(ValueError, match="det_car"):
+        FK.detect_energy(*args[:8], T_["det_car_np"] + 100, *args[9:])
+    with pytest.raises(ValueError, match="samples"):
+        FK.detect_energy(*args[:15], (), *args[16:])

@@ -8,8 +8,11 @@
   car per step) needs to reach its final best energy on one window; ``fast_s_to_energy`` — seconds
   L-BFGS needs to reach that same energy from the same start. Both evaluate the same function,
   ``navlit.occlusion.localization.energy`` ("track+detect", float64, one thread); its gradient comes
-  from torch autograd and, for E_track and the edge occlusion Θ, from the numba kernels' exact
-  gradients (``navlit.occlusion.track_kernel``, computed in the same pass as the value).
+  from the numba kernels' exact gradients for the per-(frame, car) set-up, E_track and E_detect
+  (``navlit.occlusion.frame_kernel``, ``navlit.occlusion.track_kernel``; the energy terms' gradients in
+  the same pass as their values) and from torch autograd for the rest (state unpacking, E_dyn, E_size).
+  The L-BFGS run lasts a fraction of a second, so it is repeated (5 runs; deterministic, the same
+  evaluations each time) and the median time is reported, with every run's time; the MH run is one.
   The fast optimiser minimises ``ln E`` (same minimisers; ``1/S'`` of eq 4.19 makes ``E`` span seven
   orders of magnitude from the initialisation) in the units of MH's proposal scales
   (``Layout.scales``: the same per-unknown knowledge MH is given); ``fast_plain_s_to_energy`` is
@@ -88,7 +91,9 @@ def run(quick: bool = False) -> list[dict]:
         return (float(tr[np.argmax(tr[:, 1] <= e_mh), 0]) if ok else float("nan")), ok, len(tr)
 
     # L-BFGS in the units of MH's proposal scales (metres, radians, log-dimensions): the same knowledge
-    fast_s, reached, n_fast = time_to(log_energy=True, scales=layout.scales())
+    runs = [time_to(log_energy=True, scales=layout.scales()) for _ in range(1 if quick else 5)]
+    fast_runs = [r[0] for r in runs]
+    fast_s, reached, n_fast = float(np.median(fast_runs)), all(r[1] for r in runs), runs[0][2]
     plain_s, plain_reached, n_plain = time_to(log_energy=False)
     t0 = time.perf_counter()
     _, tr_full = Lz.lbfgs(win, layout, theta0, cfg, max_iter=200)
@@ -98,7 +103,8 @@ def run(quick: bool = False) -> list[dict]:
         {"metric": "mh_s_to_energy", "value": mh_s, "unit": "s", "case": f"{n_iter} MH steps; {case}",
          "energy": e_mh, "evaluations": int(n_iter + 1)},
         {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E in MH's proposal units, exact gradient (autograd + kernels)",
-         "reached": reached, "evaluations": n_fast, "peer": "MH", "ratio": mh_s / fast_s if reached else None},
+         "reached": reached, "evaluations": n_fast, "runs_s": fast_runs, "statistic": f"median of {len(runs)} runs",
+         "peer": "MH", "ratio": mh_s / fast_s if reached else None},
         {"metric": "mh_over_fast_speedup", "value": mh_s / fast_s if reached else float("nan"), "unit": "x",
          "target": ">= 50"},
         {"metric": "fast_plain_s_to_energy", "value": plain_s, "unit": "s", "case": "L-BFGS on E itself, unscaled",

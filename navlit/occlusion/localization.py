@@ -32,8 +32,12 @@ negative log-likelihood is
 * ``E_size``: a Gaussian prior on dimensions around the mean KITTI car, with the spread of the
   synthetic cars (per car and frame).
 
-The energy is written once, in torch (float64): :func:`energy` evaluates it for MH (no gradient)
-and for L-BFGS (autograd), so both optimise the same function from the same start.
+MH and L-BFGS optimise the same function from the same start: :func:`energy_and_gradient` (float64,
+numpy), the numba kernels of :mod:`~navlit.occlusion.frame_kernel` (per-(frame, car) ellipsoids and
+conics, E_detect) and :mod:`~navlit.occlusion.track_kernel` (E_track) with their exact gradients, and
+the chain rule by hand through the rest. :func:`energy` is the same function in torch (the kernels
+wrapped as autograd functions; differentiable with autograd), and ``energy(..., reference=True)`` the
+plain torch expressions of every term, the reference the kernels are tested against.
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ from .model import AXIS_SCALE, K_OCC, ZETA_HALF_WIDTH, reflection_constant
 from .scenes import MEAN_CAR_DIMS, RoadScene, Tracks, car_labels, detect, frame_pair
 
 __all__ = ["EnergyConfig", "TERMS", "Window", "Layout", "make_window", "initialise", "unpack", "energy",
-           "energy_terms", "edge_occlusion", "metropolis_hastings", "lbfgs", "hessian_diagonal", "point_cloud_fit", "localization_errors",
+           "energy_terms", "energy_and_gradient", "edge_occlusion", "metropolis_hastings", "lbfgs", "hessian_diagonal", "point_cloud_fit", "localization_errors",
            "state_to_numpy"]
 
 #: the energy combinations of Table 4.3: (occlusion in E_track, occlusion in E_detect)
@@ -423,6 +427,10 @@ def _tensors(win: Window) -> dict:
              "pj": torch.as_tensor(pj), "pi": torch.as_tensor(pi),
              "gA": _t(win.gmm_A), "gmu": _t(win.gmm_mu), "gLam": _t(win.gmm_Lam),
              "det_car": torch.as_tensor(win.det_car), "det_frame": torch.as_tensor(win.det_frame),
+             "det_car_np": np.ascontiguousarray(win.det_car, np.int64),
+             "det_frame_np": np.ascontiguousarray(win.det_frame, np.int64),
+             "gA_np": np.ascontiguousarray(win.gmm_A, np.float64), "gmu_np": np.ascontiguousarray(win.gmm_mu, np.float64),
+             "gLamInv": np.ascontiguousarray(np.linalg.inv(win.gmm_Lam).reshape(np.shape(win.gmm_Lam))),
              # per (track, candidate car) row, for the E_track kernel
              "rows": {"f": np.ascontiguousarray(win.pair_frame[pj], np.int64), "pi": np.ascontiguousarray(pi, np.int64),
                       "r": np.ascontiguousarray(r[pj]), "px": np.ascontiguousarray(win.prev[pj], np.float64),
@@ -523,7 +531,7 @@ def _track_weights(T_, cfg: EnergyConfig):
     return T_[key]
 
 
-def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
+def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig, kdnu=None):
     """E_track of eq (4.15) summed over the window's frame pairs: the per-(track, car) sums over the
     reflection nodes in one numba kernel with its exact gradient (:func:`~navlit.occlusion.track_kernel.track_sum`,
     value and gradient in one pass; ``track_rows`` for the "assoc" form), the same values as
@@ -531,7 +539,9 @@ def _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg: EnergyConfig):
     from .track_kernel import track_rows, track_sum
 
     k = K_OCC
-    if cfg.occ_track:
+    if cfg.occ_track and kdnu is not None:  # from the geometry kernel
+        kd, nu = kdnu
+    elif cfg.occ_track:
         nu = torch.linalg.norm(m_c, dim=-1)  # (L, N)
         q = m_c / nu[..., None]
         rr = 1.0 / torch.sqrt(torch.einsum("lni,lnij,lnj->ln", q, Pinv, q))
@@ -595,8 +605,20 @@ def edge_occlusion(box, m_c, Pinv, mu, Ginv, ok, di, dt, samples=(0.1, 0.3, 0.5,
     return edge_theta(box, mu, Ginv, ok, Lg, di, dt, samples, K_OCC)
 
 
-def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
-    """Σ E_detect of eq (4.19) over the detections, with the occlusion term of eq (4.17)–(4.18)."""
+def _detect_energy(T_, m_c, yaw_c, dims, mu, Ginv, ok, kd, nu, win: Window, cfg: EnergyConfig):
+    """Σ E_detect of eq (4.19) over the detections, with the occlusion term of eq (4.17)–(4.18): one numba
+    kernel, value and exact gradient in one pass (:func:`~navlit.occlusion.frame_kernel.detect_energy`;
+    the same values as :func:`_detect_energy_ref`)."""
+    from .frame_kernel import detect_energy
+
+    return detect_energy(m_c, yaw_c, dims, mu, Ginv, ok, kd, nu, T_["det_car_np"], T_["det_frame_np"], T_["K"],
+                         win.size, T_["gA_np"], T_["gmu_np"], T_["gLamInv"], cfg.edge_samples, K_OCC, cfg.occ_detect,
+                         cfg.c_occ, cfg.detect_form)
+
+
+def _detect_energy_ref(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: EnergyConfig):
+    """Σ E_detect of eq (4.19) over the detections, with the occlusion term of eq (4.17)–(4.18): the plain
+    torch expression (autograd), the reference for :func:`_detect_energy`."""
     di, dt = T_["det_car"], T_["det_frame"]
     R = _yaw_R(yaw_c[dt, di])
     box = _bbox_of_cuboids(m_c[dt, di], R, dims[di], T_["K"], win.size)  # (D, 4)
@@ -615,16 +637,27 @@ def _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win: Window, cfg: E
     return torch.exp(torch.clamp(-logS, max=700.0)).sum()
 
 
-def energy_terms(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig()) -> dict:
-    """The four (unweighted) energies at state ``theta`` (torch, float64)."""
+def energy_terms(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig(),
+                 reference: bool = False) -> dict:
+    """The four (unweighted) energies at state ``theta`` (torch, float64). The per-(frame, car) set-up,
+    E_track and E_detect run as numba kernels with exact gradients; ``reference=True`` evaluates the
+    plain torch expressions instead (autograd; the same values to rounding, slower)."""
     T_ = _tensors(win)
     pos_w, yaw_w, dims = unpack(theta, layout)
     m_c, yaw_c = _camera_frame(T_, pos_w, yaw_w)
-    Pinv, R, axes = _ellipsoids(m_c, yaw_c, dims[None], cfg.axis_scale)
-    mu, Ginv, ok = _conics(m_c, R, axes, T_["K"])
-    out = {"track": _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg) if len(T_["pj"]) else
-           torch.zeros((), dtype=theta.dtype),
-           "detect": _detect_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win, cfg)}
+    zero = torch.zeros((), dtype=theta.dtype)
+    if reference:
+        Pinv, R, axes = _ellipsoids(m_c, yaw_c, dims[None], cfg.axis_scale)
+        mu, Ginv, ok = _conics(m_c, R, axes, T_["K"])
+        out = {"track": _track_energy_ref(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg) if len(T_["pj"]) else zero,
+               "detect": _detect_energy_ref(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, win, cfg)}
+    else:
+        from .frame_kernel import geometry
+
+        Pinv, mu, Ginv, ok, kd, nu = geometry(m_c, yaw_c, dims, T_["K"], cfg.axis_scale, cfg.occ_track or cfg.occ_detect)
+        out = {"track": _track_energy(T_, m_c, yaw_c, dims, Pinv, mu, Ginv, ok, cfg, kdnu=(kd, nu))
+               if len(T_["pj"]) else zero,
+               "detect": _detect_energy(T_, m_c, yaw_c, dims, mu, Ginv, ok, kd, nu, win, cfg)}
     dyn = torch.zeros((), dtype=theta.dtype)
     dmask = np.asarray(layout.dynamic, bool)
     if dmask.any() and layout.n_frames >= 3:
@@ -643,10 +676,137 @@ def energy_terms(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyC
     return out
 
 
-def energy(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig()):
-    """The weighted total energy (torch scalar) at ``theta`` (torch float64, may require grad)."""
-    e = energy_terms(theta, win, layout, cfg)
+def energy(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig(), reference: bool = False):
+    """The weighted total energy (torch scalar) at ``theta`` (torch float64, may require grad);
+    ``reference``: see :func:`energy_terms`."""
+    e = energy_terms(theta, win, layout, cfg, reference)
     return cfg.w_track * e["track"] + cfg.w_detect * e["detect"] + cfg.w_dyn * e["dyn"] + cfg.w_size * e["size"]
+
+
+def energy_and_gradient(theta, win: Window, layout: Layout, cfg: EnergyConfig = EnergyConfig(),
+                        want_grad: bool = True):
+    """The weighted total energy (float) at ``theta`` (numpy (n,)) and, with ``want_grad``, its gradient
+    (numpy (n,); else None) — the same function as :func:`energy`, evaluated without torch: the numba
+    kernels (geometry, E_track, E_detect; their gradients in the same pass) and the hand-written chain rule
+    through the state unpacking, the camera frames, E_dyn and E_size. This is what MH and L-BFGS call.
+    The "assoc" form of E_track has no fast path and goes through torch autograd."""
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.shape != (layout.size,):
+        raise ValueError(f"theta must have shape ({layout.size},), got {theta.shape}")
+    if cfg.track_norm == "assoc":
+        t = torch.tensor(theta, requires_grad=want_grad)
+        e = energy(t, win, layout, cfg)
+        if not want_grad:
+            return float(e.detach()), None
+        g, = torch.autograd.grad(e, t)
+        return float(e.detach()), g.numpy()
+    from .frame_kernel import _detect, _geometry, _geometry_vjp
+    from .geometry import _CORNER_SIGNS
+    from .track_kernel import _E1, _EMPTY, _NOFUSE, _call, _grad_buffers
+
+    T_ = _tensors(win)
+    fast = T_.get("fast")
+    if fast is None:
+        fast = T_["fast"] = {"K": win.K.astype(np.float64), "cam_R": np.asarray(win.cam_R, np.float64),
+                             "cam_t": np.asarray(win.cam_t, np.float64), "cam_yaw": np.asarray(win.cam_yaw, np.float64),
+                             "logA": np.log(np.maximum(T_["gA_np"], 1e-300))}
+    L, N = layout.n_frames, len(layout.dynamic)
+    ix, iz, iw = (a.numpy() for a in _unpack_index(layout))
+    mean = np.asarray(MEAN_CAR_DIMS, float)
+    dims = mean * np.exp(theta[:3 * N].reshape(N, 3))
+    ext = np.concatenate([theta, np.asarray(layout.static_yaw, float)])
+    pos = np.stack([ext[ix], np.broadcast_to(G.CAMERA_HEIGHT - dims[:, 2] / 2, (L, N)), ext[iz]], -1)
+    yaw_w = ext[iw]
+    m_c = np.ascontiguousarray(np.einsum("lij,lnj->lni", fast["cam_R"], pos) + fast["cam_t"][:, None, :])
+    yaw_c = np.ascontiguousarray(yaw_w - fast["cam_yaw"][:, None])
+    occ = cfg.occ_track or cfg.occ_detect
+    Pinv, mu, Ginv = np.zeros((L, N, 3, 3)), np.zeros((L, N, 2)), np.zeros((L, N, 2, 2))
+    okf, kd, nu = np.zeros((L, N)), np.zeros((L, N)), np.zeros((L, N))
+    _geometry(m_c, yaw_c, dims, fast["K"], float(cfg.axis_scale), occ, Pinv, mu, Ginv, okf, kd, nu)
+    arrs = [m_c, yaw_c, Pinv, mu, Ginv, kd, nu]
+    # E_track (eq 4.15), "background" form
+    rows = T_["rows"]
+    P = len(rows["f"])
+    unit = 2.0 * cfg.sigma_track_px ** 2
+    tconsts = (fast["K"], float(K_OCC), ZETA_HALF_WIDTH / K_OCC, reflection_constant(K_OCC), int(cfg.n_depth),
+               float(cfg.tau_px) ** 2, bool(cfg.occ_track))
+    wj = _track_weights(T_, cfg).numpy()
+    mass, cost = np.zeros(P), np.zeros(P)
+    grads = _grad_buffers(arrs) if want_grad else None
+    if P:
+        if want_grad:
+            _call(rows, arrs, okf, tconsts, True, _E1, _E1, mass, cost, grads, (True, rows["j"], wj, float(cfg.rho_bg)))
+        else:
+            _call(rows, arrs, okf, tconsts, False, _E1, _E1, mass, cost, _EMPTY, _NOFUSE)
+    n_pts = len(wj)
+    mass_j = np.bincount(rows["j"], mass, minlength=n_pts)
+    cost_j = np.bincount(rows["j"], cost, minlength=n_pts)
+    e_track = float((wj * (cost_j + np.maximum(1.0 - mass_j, 0.0) * cfg.rho_bg)).sum()) / unit if P else 0.0
+    # E_detect (eq 4.16–4.19)
+    gd = [np.zeros_like(a) for a in (m_c, yaw_c, dims, mu, Ginv, kd, nu)]
+    fr = np.ascontiguousarray(cfg.edge_samples, dtype=np.float64)
+    e_detect = _detect(m_c, yaw_c, dims, mu, Ginv, okf, kd, nu, T_["det_car_np"], T_["det_frame_np"], fast["K"],
+                       float(win.size[0]), float(win.size[1]), _CORNER_SIGNS, fast["logA"], T_["gmu_np"], T_["gLamInv"],
+                       fr, float(K_OCC), bool(cfg.occ_detect), float(cfg.c_occ), cfg.detect_form == "inverse", want_grad,
+                       *gd)
+    # E_dyn, E_size
+    dmask = np.asarray(layout.dynamic, bool)
+    e_dyn = 0.0
+    di = np.flatnonzero(dmask)
+    dyn_on = len(di) > 0 and L >= 3
+    if dyn_on:
+        p = pos[:, di][..., [0, 2]]
+        w = yaw_w[:, di]
+        acc = p[2:] - 2 * p[1:-1] + p[:-2]
+        dw = w[1:] - w[:-1]
+        v = p[1:] - p[:-1]
+        cw, sw = np.cos(w[:-1]), np.sin(w[:-1])
+        side = v[..., 0] * cw - v[..., 1] * sw
+        e_dyn = float((acc ** 2).sum() / cfg.sigma_acc ** 2 + (dw ** 2).sum() / cfg.sigma_yaw_rate ** 2
+                      + (side ** 2).sum() / cfg.sigma_side ** 2)
+    sd = np.asarray(cfg.sigma_dims, float)
+    e_size = float(L * (((dims - mean) / sd) ** 2).sum())
+    E = cfg.w_track * e_track + cfg.w_detect * e_detect + cfg.w_dyn * e_dyn + cfg.w_size * e_size
+    if not want_grad:
+        return E, None
+    # cotangents of the per-(frame, car) quantities, then the chain rule back to θ
+    wt, wd = cfg.w_track / unit, cfg.w_detect
+    G_m = wt * grads[0][0] + wd * gd[0]
+    G_yaw = wt * grads[1][0] + wd * gd[1]
+    G_dims = wd * gd[2]
+    _geometry_vjp(m_c, yaw_c, dims, fast["K"], float(cfg.axis_scale), occ, Pinv, mu, Ginv, okf, kd, nu,
+                  wt * grads[2][0], wt * grads[3][0] + wd * gd[3], wt * grads[4][0] + wd * gd[4],
+                  wt * grads[5][0] + wd * gd[5], wt * grads[6][0] + wd * gd[6], G_m, G_yaw, G_dims)
+    G_pos = np.einsum("lji,lnj->lni", fast["cam_R"], G_m)  # m = R p + t
+    G_yw = G_yaw.copy()
+    if dyn_on:
+        gp = np.zeros_like(p)
+        ga = 2.0 * cfg.w_dyn * acc / cfg.sigma_acc ** 2
+        gp[2:] += ga
+        gp[1:-1] -= 2 * ga
+        gp[:-2] += ga
+        gs = 2.0 * cfg.w_dyn * side / cfg.sigma_side ** 2
+        gp[1:, :, 0] += gs * cw
+        gp[:-1, :, 0] -= gs * cw
+        gp[1:, :, 1] -= gs * sw
+        gp[:-1, :, 1] += gs * sw
+        gw = np.zeros_like(w)
+        gdw = 2.0 * cfg.w_dyn * dw / cfg.sigma_yaw_rate ** 2
+        gw[1:] += gdw
+        gw[:-1] -= gdw
+        gw[:-1] += gs * (-v[..., 0] * sw - v[..., 1] * cw)
+        G_pos[:, di, 0] += gp[..., 0]
+        G_pos[:, di, 2] += gp[..., 1]
+        G_yw[:, di] += gw
+    G_dims = G_dims + 2.0 * cfg.w_size * L * (dims - mean) / sd ** 2
+    G_dims[:, 2] -= 0.5 * G_pos[..., 1].sum(axis=0)  # y = h_cam − height / 2
+    g_ext = np.zeros(len(ext))
+    np.add.at(g_ext, ix, G_pos[..., 0])
+    np.add.at(g_ext, iz, G_pos[..., 2])
+    np.add.at(g_ext, iw, G_yw)
+    g = g_ext[:layout.size]
+    g[:3 * N] += (G_dims * dims).ravel()
+    return E, g
 
 
 # ----------------------------------------------------------------------------- inference
@@ -660,24 +820,23 @@ def metropolis_hastings(win: Window, layout: Layout, theta0, cfg: EnergyConfig =
     sc = layout.scales() if scales is None else np.asarray(scales)
     theta = np.asarray(theta0, float).copy()
     t0 = time.perf_counter()
-    with torch.no_grad():
-        f = lambda th: float(energy(torch.as_tensor(th), win, layout, cfg))
-        e = f(theta)
-        best, best_e = theta.copy(), e
-        trace = [(0.0, e)]
-        for it in range(int(n_iter)):
-            blk = blocks[rng.integers(len(blocks))]
-            prop = theta.copy()
-            prop[blk] += sc[blk] * rng.standard_normal(len(blk))
-            ep = f(prop)
-            if np.isfinite(ep) and (ep <= e or rng.random() < np.exp(-(ep - e) / temperature)):
-                theta, e = prop, ep
-                if e < best_e:
-                    best, best_e = theta.copy(), e
-            elapsed = time.perf_counter() - t0
-            trace.append((elapsed, best_e))
-            if time_limit is not None and elapsed > time_limit:
-                break
+    f = lambda th: energy_and_gradient(th, win, layout, cfg, want_grad=False)[0]
+    e = f(theta)
+    best, best_e = theta.copy(), e
+    trace = [(0.0, e)]
+    for it in range(int(n_iter)):
+        blk = blocks[rng.integers(len(blocks))]
+        prop = theta.copy()
+        prop[blk] += sc[blk] * rng.standard_normal(len(blk))
+        ep = f(prop)
+        if np.isfinite(ep) and (ep <= e or rng.random() < np.exp(-(ep - e) / temperature)):
+            theta, e = prop, ep
+            if e < best_e:
+                best, best_e = theta.copy(), e
+        elapsed = time.perf_counter() - t0
+        trace.append((elapsed, best_e))
+        if time_limit is not None and elapsed > time_limit:
+            break
     return best, np.array(trace)
 
 
@@ -691,9 +850,7 @@ def hessian_diagonal(theta, win: Window, layout: Layout, cfg: EnergyConfig = Ene
     width = max(len(b) for b in blocks)
 
     def grad(x):
-        t = torch.tensor(x, requires_grad=True)
-        g, = torch.autograd.grad(energy(t, win, layout, cfg), t)
-        return g.numpy()
+        return energy_and_gradient(x, win, layout, cfg)[1]
 
     h = np.zeros_like(th0)
     for k in range(width):
@@ -706,10 +863,14 @@ def hessian_diagonal(theta, win: Window, layout: Layout, cfg: EnergyConfig = Ene
 
 def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(), max_iter: int = 200,
           target: float | None = None, history: int = 20, log_energy: bool = False, precondition: bool = False,
-          min_curvature: float = 1.0, scales=None):
-    """L-BFGS (strong-Wolfe line search, ``torch.optim.LBFGS``) on the same energy, gradients by
-    autograd. Stops at ``max_iter`` or once the energy is at most ``target``. Returns the state and
-    the trace ``(seconds, best energy)`` per energy evaluation (preconditioning included).
+          min_curvature: float = 1.0, scales=None, backend: str = "scipy"):
+    """L-BFGS on the same energy with its exact gradient (:func:`energy_and_gradient`). Stops after
+    ``max_iter`` iterations (at most 1.25 × as many evaluations) or once the energy is at most
+    ``target``. Returns the state and the trace ``(seconds, best energy)`` per energy evaluation
+    (preconditioning included). ``backend``: "scipy" (``scipy.optimize.minimize``, L-BFGS-B without
+    bounds: compiled, ~0.1 ms per iteration of its own) or "torch" (``torch.optim.LBFGS`` with the
+    strong-Wolfe line search, ~0.5 ms per evaluation of its own); ``history`` is the number of
+    correction pairs kept.
 
     ``precondition=True`` runs L-BFGS in the variables ``φ = √h (θ - θ0)``, ``h`` the Hessian
     diagonal at the start (:func:`hessian_diagonal`, absolute values floored at
@@ -728,11 +889,49 @@ def lbfgs(win: Window, layout: Layout, theta0, cfg: EnergyConfig = EnergyConfig(
         scale = 1.0 / np.sqrt(np.maximum(np.abs(h), min_curvature))
     else:
         scale = None if scales is None else np.asarray(scales, float)
+    if backend == "scipy":
+        return _lbfgs_scipy(win, layout, th_start, cfg, int(max_iter), target, history, log_energy, scale)
+    if backend != "torch":
+        raise ValueError(f"backend must be 'scipy' or 'torch', got {backend!r}")
     return _lbfgs(win, layout, th_start, cfg, int(max_iter), target, history, log_energy, scale)
 
 
+class _Reached(Exception):
+    pass
+
+
+def _lbfgs_scipy(win, layout, th_start, cfg, max_iter, target, history, log_energy, scale):
+    """:func:`_lbfgs` with ``scipy.optimize.minimize(method="L-BFGS-B")`` (no bounds)."""
+    from scipy.optimize import minimize
+
+    t0 = time.perf_counter()
+    trace = []
+    best = [np.inf, th_start.copy()]
+    sc = np.ones(len(th_start)) if scale is None else np.asarray(scale, float)
+
+    def fun(phi):
+        theta = th_start + sc * phi
+        v, g = energy_and_gradient(theta, win, layout, cfg)
+        if v < best[0]:
+            best[0], best[1] = v, theta.copy()
+        trace.append((time.perf_counter() - t0, best[0]))
+        if target is not None and v <= target:
+            raise _Reached
+        if log_energy:
+            return np.log(v), sc * (g / v)
+        return v, sc * g
+
+    try:
+        minimize(fun, np.zeros(len(th_start)), jac=True, method="L-BFGS-B",
+                 options={"maxcor": int(history), "maxiter": max_iter, "maxfun": int(1.25 * max_iter),
+                          "gtol": 1e-9, "ftol": 1e-12})
+    except _Reached:
+        pass
+    return best[1], np.array(trace)
+
+
 def _lbfgs(win, layout, th_start, cfg, max_iter, target, history, log_energy, scale):
-    """One L-BFGS run in ``φ`` with ``θ = θ_start + scale ⊙ φ`` (``scale``: None = 1, or per unknown)."""
+    """One L-BFGS run (``torch.optim.LBFGS``) in ``φ`` with ``θ = θ_start + scale ⊙ φ`` (``scale``: None = 1, or per unknown)."""
     t0 = time.perf_counter()
     trace = []
     best = [np.inf, th_start.copy()]
@@ -742,22 +941,17 @@ def _lbfgs(win, layout, th_start, cfg, max_iter, target, history, log_energy, sc
     opt = torch.optim.LBFGS([phi], lr=1.0, max_iter=int(max_iter), history_size=history,
                             line_search_fn="strong_wolfe", tolerance_grad=1e-9, tolerance_change=1e-12)
 
-    class _Reached(Exception):
-        pass
-
     def closure():
-        opt.zero_grad()
-        theta = base + scale * phi
-        e = energy(theta, win, layout, cfg)
-        obj = torch.log(e) if log_energy else e
-        obj.backward()
-        v = float(e.detach())
+        theta = (base + scale * phi.detach()).numpy()
+        v, g = energy_and_gradient(theta, win, layout, cfg)
+        obj = np.log(v) if log_energy else v
+        phi.grad = scale * torch.from_numpy(g / v if log_energy else g)
         if v < best[0]:
-            best[0], best[1] = v, theta.detach().numpy().copy()
+            best[0], best[1] = v, theta.copy()
         trace.append((time.perf_counter() - t0, best[0]))
         if target is not None and v <= target:
             raise _Reached
-        return obj
+        return torch.tensor(obj, dtype=torch.float64)
 
     try:
         opt.step(closure)
