@@ -38,7 +38,7 @@ SUBSETS = ("Dynamic & occluded", "Occluded", "Dynamic", "All")
 ASSOC_METHODS = ("Ours", "Ours (exact T)", "Ours (no T)", "BBox", "BM", "RAS", "Cuboids", "Oracle")
 LOC_METHODS = ("Point cloud fitting", "Initialization", *Lz.TERMS)
 #: L-BFGS on ln E: the same minimisers as E, better conditioned while 1/S' of eq (4.19) spans orders of magnitude
-LBFGS_OPTIONS = {"log_energy": True}
+LBFGS_OPTIONS = {"log_energy": True, "backend": "scipy"}
 
 
 def add_arguments(p) -> None:
