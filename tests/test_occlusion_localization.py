@@ -299,3 +299,35 @@ def test_frame_kernels_reject_bad_input(window):
         FK.detect_energy(*args[:8], T_["det_car_np"] + 100, *args[9:])
     with pytest.raises(ValueError, match="samples"):
         FK.detect_energy(*args[:15], (), *args[16:])
+
+
+@pytest.mark.parametrize("name", ["track+detect", "trackNoOcc+detectNoOcc", "assoc"])
+def test_energy_and_gradient_matches_the_torch_reference(window, name):
+    """The torch-free energy MH and L-BFGS call: the same value and gradient as autograd through the reference."""
+    win, theta0, layout = window
+    cfg = _cfg(name)
+    th = theta0 + 0.05 * np.random.default_rng(19).standard_normal(theta0.shape)
+    t = torch.tensor(th, requires_grad=True)
+    e = Lz.energy(t, win, layout, cfg, reference=True)
+    e.backward()
+    E, g = Lz.energy_and_gradient(th, win, layout, cfg)
+    E0, g0 = Lz.energy_and_gradient(th, win, layout, cfg, want_grad=False)
+    assert E == pytest.approx(float(e.detach()), rel=1e-12) and E0 == E and g0 is None
+    np.testing.assert_allclose(g, t.grad.numpy(), rtol=0, atol=1e-11 * np.abs(g).max())
+    with pytest.raises(ValueError, match="theta"):
+        Lz.energy_and_gradient(th[:-1], win, layout, cfg)
+
+
+def test_lbfgs_backends_agree_on_the_descent(window):
+    win, theta0, layout = window
+    cfg = Lz.EnergyConfig()
+    e0 = Lz.energy_and_gradient(theta0, win, layout, cfg, want_grad=False)[0]
+    ends = {}
+    for backend in ("scipy", "torch"):
+        th, tr = Lz.lbfgs(win, layout, theta0, cfg, max_iter=30, log_energy=True, backend=backend)
+        ends[backend] = tr[-1, 1]
+        assert tr[-1, 1] < 0.8 * e0
+        assert Lz.energy_and_gradient(th, win, layout, cfg, want_grad=False)[0] == pytest.approx(tr[-1, 1], rel=1e-12)
+    assert ends["scipy"] == pytest.approx(ends["torch"], rel=0.2)
+    with pytest.raises(ValueError, match="backend"):
+        Lz.lbfgs(win, layout, theta0, cfg, max_iter=2, backend="adam")

@@ -102,7 +102,7 @@ def run(quick: bool = False) -> list[dict]:
     rows += [
         {"metric": "mh_s_to_energy", "value": mh_s, "unit": "s", "case": f"{n_iter} MH steps; {case}",
          "energy": e_mh, "evaluations": int(n_iter + 1)},
-        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (strong Wolfe) on ln E in MH's proposal units, exact gradient (autograd + kernels)",
+        {"metric": "fast_s_to_energy", "value": fast_s, "unit": "s", "case": "L-BFGS (scipy L-BFGS-B) on ln E in MH's proposal units, exact gradient (kernels)",
          "reached": reached, "evaluations": n_fast, "runs_s": fast_runs, "statistic": f"median of {len(runs)} runs",
          "peer": "MH", "ratio": mh_s / fast_s if reached else None},
         {"metric": "mh_over_fast_speedup", "value": mh_s / fast_s if reached else float("nan"), "unit": "x",
