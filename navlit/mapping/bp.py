@@ -137,6 +137,25 @@ def _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_out, Lacc, gs, damping, la, 
     return biggest
 
 
+@numba.njit(cache=True, parallel=True)
+def _gather_beliefs(cell_ptr, cell_edges, nu_new, L):
+    """Beliefs ``L[i] = Σ nu_new`` over the edges of cell ``i`` (cells split over numba's threads)."""
+    for i in numba.prange(L.shape[0]):
+        acc = 0.0
+        for t in range(cell_ptr[i], cell_ptr[i + 1]):
+            acc += nu_new[cell_edges[t]]
+        L[i] = acc
+
+
+@numba.njit(cache=True)
+def _touches(f, ptr, cells, dirty):
+    """Whether factor ``f`` has a cell marked in ``dirty`` (the residual schedule skips the others)."""
+    for k in range(ptr[f], ptr[f + 1]):
+        if dirty[cells[k]]:
+            return True
+    return False
+
+
 @numba.njit(cache=True)
 def _sweep_flooding_pcsm(ptr, cells, thf, thn, L, nu, nu_new, L_new, damping, maxlen):
     la = np.empty(maxlen)
@@ -161,11 +180,7 @@ def _sweep_flooding_pcsm_parallel(ptr, cells, cell_ptr, cell_edges, thf, thn, L,
         for f in range(c * n_f // n_chunks, (c + 1) * n_f // n_chunks):  # beliefs summed per cell below
             big[c] = max(big[c], _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu_new, L, 0.0, damping, la,
                                               False, 0.0, no_dirty, False))
-    for i in numba.prange(L.shape[0]):
-        acc = 0.0
-        for t in range(cell_ptr[i], cell_ptr[i + 1]):
-            acc += nu_new[cell_edges[t]]
-        L[i] = acc
+    _gather_beliefs(cell_ptr, cell_edges, nu_new, L)
     return big.max()
 
 
@@ -176,14 +191,8 @@ def _sweep_serial_pcsm(order, ptr, cells, thf, thn, L, nu, damping, maxlen, dirt
     biggest = 0.0
     updated = 0
     for f in order:
-        if use_dirty:
-            active = False
-            for k in range(ptr[f], ptr[f + 1]):
-                if dirty_in[cells[k]]:
-                    active = True
-                    break
-            if not active:
-                continue
+        if use_dirty and not _touches(f, ptr, cells, dirty_in):
+            continue
         biggest = max(biggest, _pcsm_update(f, ptr, cells, thf, thn, L, nu, nu, L, 1.0, damping, la,
                                             use_dirty, tol, dirty_out))
         updated += 1
@@ -199,14 +208,8 @@ def _sweep_serial(order, msg, ptr, cells, thf, thn, L, nu, damping, maxlen, dirt
     for f in order:
         s = ptr[f]
         e = ptr[f + 1]
-        if use_dirty:
-            active = False
-            for k in range(s, e):
-                if dirty_in[cells[k]]:
-                    active = True
-                    break
-            if not active:
-                continue
+        if use_dirty and not _touches(f, ptr, cells, dirty_in):
+            continue
         for k in range(s, e):
             saved[k - s] = nu[k]
         d = _update_factor(f, msg, ptr, cells, thf, thn, L, nu, nu, damping, -1, lam, out, b1, b2, b3, b4)
@@ -246,11 +249,7 @@ def _sweep_flooding_parallel(msg, ptr, cells, cell_ptr, cell_edges, thf, thn, L,
         for f in range(c * n_f // n_chunks, (c + 1) * n_f // n_chunks):
             big[c] = max(big[c], _update_factor(f, msg, ptr, cells, thf, thn, L, nu, nu_new, damping, -1,
                                                 lam, out, b1, b2, b3, b4))
-    for i in numba.prange(L.shape[0]):
-        acc = 0.0
-        for t in range(cell_ptr[i], cell_ptr[i + 1]):
-            acc += nu_new[cell_edges[t]]
-        L[i] = acc
+    _gather_beliefs(cell_ptr, cell_edges, nu_new, L)
     return big.max()
 
 
