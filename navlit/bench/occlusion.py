@@ -17,6 +17,9 @@
   orders of magnitude from the initialisation) in the units of MH's proposal scales
   (``Layout.scales``: the same per-unknown knowledge MH is given); ``fast_plain_s_to_energy`` is
   L-BFGS on ``E`` itself, unscaled. Both optimisers are warmed up (a few steps) outside the timings.
+* ``mh_over_fast_speedup_mh_scales_x<f>`` — the same ratio with MH's proposal scales multiplied by
+  ``f`` = 0.25, 0.5, 2 (MH's own final energy each time; not in quick mode): whether the result
+  depends on a badly tuned random walk.
 """
 
 from __future__ import annotations
@@ -85,10 +88,10 @@ def run(quick: bool = False) -> list[dict]:
     e_mh = float(tr_mh[-1, 1])
     mh_s = float(tr_mh[np.argmax(tr_mh[:, 1] <= e_mh), 0])
 
-    def time_to(**kw):
-        _, tr = Lz.lbfgs(win, layout, theta0, cfg, max_iter=500, target=e_mh, **kw)
-        ok = bool(tr[-1, 1] <= e_mh)
-        return (float(tr[np.argmax(tr[:, 1] <= e_mh), 0]) if ok else float("nan")), ok, len(tr)
+    def time_to(target=e_mh, **kw):
+        _, tr = Lz.lbfgs(win, layout, theta0, cfg, max_iter=500, target=target, **kw)
+        ok = bool(tr[-1, 1] <= target)
+        return (float(tr[np.argmax(tr[:, 1] <= target), 0]) if ok else float("nan")), ok, len(tr)
 
     # L-BFGS in the units of MH's proposal scales (metres, radians, log-dimensions): the same knowledge
     runs = [time_to(log_energy=True, scales=layout.scales()) for _ in range(1 if quick else 5)]
@@ -113,4 +116,15 @@ def run(quick: bool = False) -> list[dict]:
         {"metric": "fast_final_energy", "value": float(tr_full[-1, 1]), "unit": "energy",
          "case": f"L-BFGS after {len(tr_full)} evaluations ({per_eval * 1e3:.0f} ms each incl. gradient)"},
     ]
+    # is MH merely badly tuned? the same comparison with its proposal scales multiplied by f
+    for f in (() if quick else (0.25, 0.5, 2.0)):
+        _, tr_f = Lz.metropolis_hastings(win, layout, theta0, cfg, n_iter=n_iter, seed=0, scales=layout.scales() * f)
+        e_f = float(tr_f[-1, 1])
+        mh_f = float(tr_f[np.argmax(tr_f[:, 1] <= e_f), 0])
+        runs_f = [time_to(target=e_f, log_energy=True, scales=layout.scales()) for _ in range(3)]
+        fast_f = float(np.median([r[0] for r in runs_f]))
+        rows.append({"metric": f"mh_over_fast_speedup_mh_scales_x{f:g}", "value": mh_f / fast_f, "unit": "x",
+                     "case": f"MH proposal scales x {f}: final energy {e_f:.6g} after {mh_f:.2f} s; L-BFGS "
+                             f"{fast_f:.3f} s (median of 3, {runs_f[0][2]} evaluations)",
+                     "scale_factor": f, "energy": e_f, "mh_s": mh_f, "fast_s": fast_f})
     return rows
