@@ -51,27 +51,29 @@ def _kmk(K, M, transpose):
 
 
 @numba.njit(cache=True)
+def _ellipsoid(w, dims_i, scale):
+    """Rotation R(ω) (and cos, sin), semi-axes a = scale/2 × (w, h, l), S = R diag(a²) Rᵀ, Σ⁻¹ = R diag(a⁻²) Rᵀ."""
+    R, c, s = _rot(w)
+    a = np.array([scale * 0.5 * dims_i[1], scale * 0.5 * dims_i[2], scale * 0.5 * dims_i[0]])
+    S = np.zeros((3, 3))
+    P = np.zeros((3, 3))
+    for p in range(3):
+        for q in range(3):
+            for j in range(3):
+                P[p, q] += R[p, j] * R[q, j] / (a[j] * a[j])
+                S[p, q] += R[p, j] * R[q, j] * a[j] * a[j]
+    return R, c, s, a, S, P
+
+
+@numba.njit(cache=True)
 def _geometry(m_c, yaw_c, dims, K, scale, occ, Pinv, mu, Ginv, okf, kd, nu):
     """Forward: Σ⁻¹ (L, N, 3, 3), μ (L, N, 2), Γ⁻¹ (L, N, 2, 2), ok (L, N), k_d and ν (L, N; zero unless ``occ``)."""
     L, N = yaw_c.shape
-    a = np.zeros(3)
     mm = np.zeros(3)
-    M = np.zeros((3, 3))
     for t in range(L):
         for i in range(N):
-            R, c, s = _rot(yaw_c[t, i])
-            a[0] = scale * 0.5 * dims[i, 1]
-            a[1] = scale * 0.5 * dims[i, 2]
-            a[2] = scale * 0.5 * dims[i, 0]
-            for p in range(3):
-                for q in range(3):
-                    sp = 0.0
-                    ss = 0.0
-                    for j in range(3):
-                        sp += R[p, j] * R[q, j] / (a[j] * a[j])
-                        ss += R[p, j] * R[q, j] * a[j] * a[j]
-                    Pinv[t, i, p, q] = sp
-                    M[p, q] = ss
+            R, c, s, a, M, P = _ellipsoid(yaw_c[t, i], dims[i], scale)
+            Pinv[t, i] = P
             m = m_c[t, i]
             ok = m[2] - np.sqrt(M[2, 2]) > 0.3
             okf[t, i] = 1.0 if ok else 0.0
@@ -105,23 +107,12 @@ def _geometry_vjp(m_c, yaw_c, dims, K, scale, occ, Pinv, mu, Ginv, okf, kd, nu, 
                   G_m, G_yaw, G_dims):
     """Backward of :func:`_geometry`: cotangents of (Σ⁻¹, μ, Γ⁻¹, k_d, ν) → (m, ω, B), accumulated."""
     L, N = yaw_c.shape
-    a = np.zeros(3)
     mm = np.zeros(3)
-    S = np.zeros((3, 3))
     GC = np.zeros((3, 3))
     GP = np.zeros((3, 3))
     for t in range(L):
         for i in range(N):
-            R, c, s = _rot(yaw_c[t, i])
-            a[0] = scale * 0.5 * dims[i, 1]
-            a[1] = scale * 0.5 * dims[i, 2]
-            a[2] = scale * 0.5 * dims[i, 0]
-            for p in range(3):
-                for q in range(3):
-                    ss = 0.0
-                    for j in range(3):
-                        ss += R[p, j] * R[q, j] * a[j] * a[j]
-                    S[p, q] = ss
+            R, c, s, a, S, _ = _ellipsoid(yaw_c[t, i], dims[i], scale)
             m = m_c[t, i]
             ok = okf[t, i] > 0.5
             mm[0], mm[1], mm[2] = m[0], m[1], m[2] + (0.0 if ok else 100.0)
