@@ -303,3 +303,32 @@ def test_benchmark_reports_the_issue_keys():
                 "ours_s_to_0p9", "env_steps_per_s", "updates_per_s"):
         assert key in rows
     assert rows["env_steps_per_s"]["value"] > 0 and rows["updates_per_s"]["value"] > 0
+
+
+def test_curves_average_over_the_seeds_that_reached_each_epoch():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from navlit.gcrl import plots
+
+    def run(seed, vals):
+        return {"seed": seed, "history": [{"epoch": e + 1, "success_rate": v} for e, v in enumerate(vals)]}
+
+    res = {"runs": [run(0, [0.0, 0.5, 0.9, 1.0]), run(1, [0.2, 0.7])]}
+    xs, m, lo, hi, k = plots.curves(res, "success_rate")
+    np.testing.assert_array_equal(xs, [1, 2, 3, 4])
+    np.testing.assert_allclose(m, [0.1, 0.6, 0.9, 1.0])
+    np.testing.assert_allclose(lo, [0.0, 0.5, 0.9, 1.0])
+    np.testing.assert_allclose(hi, [0.2, 0.7, 0.9, 1.0])
+    np.testing.assert_array_equal(k, [2, 2, 1, 1])
+    fig, ax = plt.subplots()
+    plots.plot_curves(ax, {"ours": res}, "success_rate")
+    solid, dotted = ax.lines
+    assert solid.get_linestyle() == "-" and len(solid.get_xdata()) == 2
+    assert dotted.get_linestyle() == ":" and list(dotted.get_xdata()) == [2, 3, 4]
+    assert "(2 seeds)" in solid.get_label()
+    plt.close(fig)
+    with pytest.raises(ValueError, match="no finished epoch"):
+        plots.curves({"runs": [{"seed": 0, "history": []}]}, "success_rate")

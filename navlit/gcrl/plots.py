@@ -35,14 +35,20 @@ def curves(result: dict, metric: str, x: str = "epoch"):
 
 
 def plot_curves(ax, results: dict, metric: str, x: str = "epoch", *, styles=None, label_suffix=""):
-    """Mean over seeds (line) and min–max band for each ``{method: result}``."""
+    """Mean over seeds (line) and min–max band for each ``{method: result}``. Where seeds ran
+    different numbers of epochs, the line is solid while every seed contributes and dotted
+    beyond (fewer seeds), so a jump in the mean there is not read as learning."""
     styles = styles or METHOD_STYLE
     for key, res in results.items():
         st = dict(styles.get(key, {}))
         xs, m, lo, hi, k = curves(res, metric, x)
         n_seeds = int(k.max())
         st["label"] = f"{st.get('label', key)}{label_suffix} ({n_seeds} seed{'s' if n_seeds > 1 else ''})"
-        ax.plot(xs, m, **st)
+        full = int(np.sum(k == n_seeds))  # k is non-increasing: seeds only drop out at the end
+        ax.plot(xs[:full], m[:full], **st)
+        if full < len(xs):
+            rest = {**st, "ls": ":", "label": None}
+            ax.plot(xs[full - 1:], m[full - 1:], **rest)
         if n_seeds > 1:
             ax.fill_between(xs, lo, hi, color=st.get("color"), alpha=0.2, lw=0)
     ax.set_xlabel({"epoch": "epoch", "reward_computations": "reward computations (counted)",
