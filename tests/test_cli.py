@@ -28,7 +28,19 @@ def test_bench_save_writes_result_with_provenance(tmp_path):
     data = json.loads((tmp_path / "bench.json").read_text())
     prov = json.loads((tmp_path / "bench.json.provenance.json").read_text())
     assert data["filter_cell_updates_per_s"] > 0 and data["rows"]
-    assert "--save" in prov["command"] and prov["wall_time_s"] > 0
+    assert "--save" in prov["command"] and prov["wall_time_s"] > 0 and prov["quick"] is True
+
+
+def test_bench_is_quick_under_navlit_quick(tmp_path):
+    import os
+
+    env = {**os.environ, "NAVLIT_QUICK": "1"}
+    subprocess.run([sys.executable, "-m", "navlit.bench", "intro", "--save", "--out", str(tmp_path)],
+                   capture_output=True, text=True, check=True, env=env)
+    data = json.loads((tmp_path / "bench.json").read_text())
+    prov = json.loads((tmp_path / "bench.json.provenance.json").read_text())
+    assert prov["quick"] is True and "--quick" not in prov["command"]
+    assert {r["grid"] for r in data["rows"]} == {"40x60"}
 
 
 def test_experiment_writes_result_with_provenance(tmp_path):

@@ -1,4 +1,4 @@
-"""``python -m navlit.bench <name> [--json] [--quick] [--save [--out DIR]]``."""
+"""``python -m navlit.bench <name> [--json] [--quick] [--save [--out DIR]]`` (``--quick`` is implied by ``NAVLIT_QUICK=1``)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
                                      description="Measure navlit against its peers, in one process.")
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    parser.add_argument("--quick", action="store_true", help="small sizes (seconds), for smoke tests")
+    parser.add_argument("--quick", action="store_true", help="small sizes (seconds), for smoke tests (default: on when NAVLIT_QUICK=1)")
     parser.add_argument("--save", action="store_true",
                         help="also write the measurement to book/results/<name>/bench.json with a provenance sidecar")
     parser.add_argument("--out", default=None, help="folder for --save (default: book/results/<name>/)")
@@ -26,11 +26,12 @@ def main(argv: list[str] | None = None) -> int:
     import time
 
     t0 = time.perf_counter()
-    rows = mod.run(quick=args.quick)
+    quick = args.quick or config.QUICK
+    rows = mod.run(quick=quick)
     wall = time.perf_counter() - t0
     out = {r["metric"]: r["value"] for r in rows}
     out["rows"] = rows
-    prov = provenance(wall_time_s=wall, seeds=[0],
+    prov = provenance(wall_time_s=wall, seeds=[0], quick=quick,
                       command=["python", "-m", "navlit.bench", *(sys.argv[1:] if argv is None else argv)])
     if args.save:
         folder = args.out or config.results_path(args.name, "bench.json").parent
