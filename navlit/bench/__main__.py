@@ -1,4 +1,6 @@
-"""``python -m navlit.bench <name> [--json] [--quick] [--save [--out DIR]]`` (``--quick`` is implied by ``NAVLIT_QUICK=1``)."""
+"""``python -m navlit.bench <name> [--json] [--quick] [--save [--out DIR]]``.
+
+``--quick`` is implied by ``NAVLIT_QUICK=1``."""
 
 from __future__ import annotations
 
@@ -17,7 +19,8 @@ def main(argv: list[str] | None = None) -> int:
                                      description="Measure navlit against its peers, in one process.")
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    parser.add_argument("--quick", action="store_true", help="small sizes (seconds), for smoke tests (default: on when NAVLIT_QUICK=1)")
+    parser.add_argument("--quick", action="store_true",
+                        help="small sizes (seconds), for smoke tests (default: on when NAVLIT_QUICK=1)")
     parser.add_argument("--save", action="store_true",
                         help="also write the measurement to book/results/<name>/bench.json with a provenance sidecar")
     parser.add_argument("--out", default=None, help="folder for --save (default: book/results/<name>/)")

@@ -239,15 +239,16 @@ def geometry(m_c, yaw_c, dims, K, scale: float, occ: bool = True):
 # ----------------------------------------------------------------------------- E_detect, eq (4.16)–(4.19)
 @numba.njit(cache=True)
 def _corner(m, c, s, h0, h1, h2, sign):
-    """Camera-frame corner ``m + R(ω) (sign ∘ half-extents)`` of a cuboid, its depth clamped at 0.1 m
-    for the projection (``zc``) and whether the clamp is off (``dz``: the depth's gradient passes)."""
+    """Camera-frame corner ``m + R(ω) l`` of a cuboid, ``l = sign ∘ half-extents``: ``x, y, z``, the depth
+    clamped at 0.1 m for the projection (``zc``), whether the clamp is off (``dz``: the depth's gradient
+    passes) and ``l₀, l₂`` (the gradient's lever arms)."""
     l0, l1, l2 = sign[0] * h0, sign[1] * h1, sign[2] * h2
     x = m[0] + c * l0 + s * l2
     y = m[1] + l1
     z = m[2] - s * l0 + c * l2
     if z >= 0.1:  # as torch.clamp(min=0.1): the gradient passes at the bound
-        return x, y, z, z, 1.0
-    return x, y, z, 0.1, 0.0
+        return x, y, z, z, 1.0, l0, l2
+    return x, y, z, 0.1, 0.0, l0, l2
 
 
 @numba.njit(cache=True)
@@ -271,7 +272,7 @@ def _detect(m_c, yaw_c, dims, mu, Ginv, okf, kd, nu, di, dt, K, W, H, signs, gA,
         R, c, s = _rot(yaw_c[t, i])
         h0, h1, h2 = 0.5 * dims[i, 1], 0.5 * dims[i, 2], 0.5 * dims[i, 0]
         for q in range(8):
-            x, y, z, zc, dz = _corner(m_c[t, i], c, s, h0, h1, h2, signs[q])
+            x, y, z, zc, dz, l0, l2 = _corner(m_c[t, i], c, s, h0, h1, h2, signs[q])
             cu[d, q] = (K[0, 0] * x + K[0, 2] * zc) / zc
             cv[d, q] = (K[1, 1] * y + K[1, 2] * zc) / zc
         a0 = a1 = a2 = a3 = 0
@@ -394,8 +395,7 @@ def _detect(m_c, yaw_c, dims, mu, Ginv, okf, kd, nu, di, dt, K, W, H, signs, gA,
             if g == 0.0:
                 continue
             q = arg[d, e]
-            x, y, z, zc, dz = _corner(m_c[t, i], c, s, h0, h1, h2, signs[q])
-            l0, l2 = signs[q, 0] * h0, signs[q, 2] * h2
+            x, y, z, zc, dz, l0, l2 = _corner(m_c[t, i], c, s, h0, h1, h2, signs[q])
             if e == 0 or e == 2:  # u = K00 x / z + K02
                 gx, gy, gz = g * K[0, 0] / zc, 0.0, -g * K[0, 0] * x / (zc * zc) * dz
             else:
