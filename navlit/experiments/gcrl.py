@@ -32,6 +32,7 @@ import numpy as np
 from ..gcrl.her_ddpg import METHODS, HerConfig
 from ..gcrl.protocols import RUN_ROOT, collect, result_name, run_name, threshold_tag  # noqa: F401
 from ..cli import add_dataclass_options, dataclass_kwargs
+from ..results import provenance, write_result
 
 #: HerConfig fields whose default here is not the dataclass' (it depends on the mode)
 MODE_DEFAULTS = {"method": "default 'ours' here", "n_epochs": "default 50 with --full, else 3",
@@ -46,6 +47,12 @@ def add_arguments(p) -> None:
     p.add_argument("--run-root", type=Path, default=RUN_ROOT, help=f"run folders (default {RUN_ROOT})")
     p.add_argument("--collect", action="store_true", help="only gather run folders into results files")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bars")
+    p.add_argument("--scaling", nargs="+", metavar="TASK", default=None,
+                   help="only time a short run of each TASK with each of --scaling-processes processes "
+                        "(navlit.gcrl.protocols.scaling) and write scaling.json")
+    p.add_argument("--scaling-processes", type=int, nargs="+", default=[1, 2],
+                   help="process counts timed by --scaling (default 1 2)")
+    p.add_argument("--scaling-cycles", type=int, default=10, help="cycles per epoch timed by --scaling (default 10)")
     # every HerConfig field; its seed is --seed / --seeds
     add_dataclass_options(p, HerConfig, skip=("seed",), aliases=ALIASES, defaults_note=MODE_DEFAULTS,
                           choices={"method": sorted(METHODS)})
@@ -79,6 +86,9 @@ def run(args) -> None:
         for p in collect(args.run_root, out):
             print(f"wrote {p}")
         return
+    if args.scaling:
+        run_scaling(args, out)
+        return
     for seed in seeds:
         cfg, workers = config_from_args(args, seed)
         emulate = cfg.emulated_workers
@@ -98,3 +108,28 @@ def run(args) -> None:
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
         for p in collect(args.run_root, out, only=key):
             print(f"wrote {p}")
+
+
+def run_scaling(args, out: Path) -> Path:
+    """``--scaling``: time the tasks with 1, 2, ... processes and write ``scaling.json``."""
+    from ..gcrl.protocols import scaling
+
+    kw = dataclass_kwargs(args, HerConfig)
+    for name in ("task", "n_cycles", "n_envs", "batch_size"):  # set by --scaling, --scaling-cycles, --emulate
+        kw.pop(name, None)
+    method, emulate = kw.pop("method", None) or "ours", kw.pop("emulated_workers", None) or 6
+    n_epochs = kw.pop("n_epochs", None) or 1
+    c0, t0 = time.process_time(), time.perf_counter()
+    rows = scaling(tuple(args.scaling), tuple(args.scaling_processes), method=method, emulate=emulate,
+                   n_epochs=n_epochs, n_cycles=args.scaling_cycles, seed=args.seed, **kw)
+    for r in rows:
+        print(f"{r['task']:18s} {r['processes']} process(es): wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s "
+              f"({r['n_epochs']} epoch(s) of {r['n_cycles']} cycles; load {r['load_avg_1m_before']:.2f})", flush=True)
+    path = out / "scaling.json"
+    write_result(path, {"rows": rows}, provenance(
+        wall_time_s=time.perf_counter() - t0, seeds=[args.seed], cpu_time_s=time.process_time() - c0,
+        niceness=os.nice(0), method=method, emulated_workers=emulate,
+        note="wall_s: the slowest process, cpu_s: time.process_time summed over the processes, both around "
+             "train_worker (set-up included, interpreter start and imports excluded); each setting a fresh run"))
+    print(f"wrote {path}")
+    return path

@@ -7,18 +7,22 @@ over these functions.
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from .. import config
-from ..results import provenance, timer, write_result
+from ..results import atomic_write, provenance, timer, write_result
+from . import dist
 from .envs import make_env
-from .her_ddpg import Agent, HerConfig, _read_json, train
+from .her_ddpg import Agent, HerConfig, _read_json, train, train_worker
 from .replay import EpisodeBuffer, sample_her
 
-__all__ = ["RUN_ROOT", "threshold_tag", "run_name", "result_name", "collect", "benchmark"]
+__all__ = ["RUN_ROOT", "threshold_tag", "run_name", "result_name", "collect", "benchmark", "scaling"]
 
 RUN_ROOT = config.REPO_ROOT / "_build" / "gcrl_runs"
 
@@ -132,4 +136,83 @@ def benchmark(quick: bool = False) -> list[dict]:
                       "max_epochs": max_epochs, "last_success": r["last_success"]},
                      {"metric": f"{method}_s_to_0p9{sfx}", "value": r["s"], "unit": "s", "epochs": r["epochs"],
                       "seed": seed}]
+    return rows
+
+
+# --------------------------------------------------------------------------------------- scaling
+def _timed_worker(rank: int, cfg: HerConfig, run_dir: Path, world: int, port: int) -> None:
+    """One worker of :func:`scaling`: train, then write this process' wall and CPU seconds."""
+    import torch
+
+    torch.set_num_threads(1)
+    dist.init(rank, world, port)
+    try:
+        c0, t0 = time.process_time(), time.perf_counter()
+        hist = train_worker(cfg, run_dir, rank, world, progress=None)
+        rec = {"rank": rank, "cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0,
+               "epoch_wall_s": float(np.mean(np.diff([0.0] + [h["wall_s"] for h in hist]))),
+               "history": hist}
+        atomic_write(Path(run_dir) / f"timing_rank{rank}.json", json.dumps(rec) + "\n")
+    finally:
+        dist.shutdown()
+
+
+def scaling(tasks=("FetchReach", "FetchPush"), processes=(1, 2), *, method: str = "ours", emulate: int = 6,
+            n_epochs: int = 1, n_cycles: int = 10, seed: int = 0, **kw) -> list[dict]:
+    """Wall and CPU time of a short training run per task and process count (§6.5, the scaling note).
+
+    Each setting trains a fresh run of ``n_epochs`` epochs of ``n_cycles`` cycles with the sizes
+    of ``emulate`` thesis workers spread over ``p`` processes (:meth:`HerConfig.emulating`: the same
+    episodes per cycle and transitions per gradient step whatever ``p``), every process started
+    afresh (``spawn``, one torch thread, gradients averaged with ``torch.distributed`` when
+    ``p > 1``), with checkpoints and test rollouts as in a real run. Each process measures its
+    own ``time.process_time`` and wall clock around :func:`~navlit.gcrl.her_ddpg.train_worker`
+    (environment and network set-up included; interpreter start and imports excluded).
+
+    Parameters
+    ----------
+    tasks : tasks to time (keys of :data:`navlit.gcrl.TASKS`).
+    processes : process counts; each must divide ``emulate``.
+    method : training method (a key of :data:`navlit.gcrl.METHODS`).
+    emulate : thesis (MPI) workers the sizes stand for (the thesis: 6).
+    n_epochs, n_cycles : length of each timed run (a full epoch is 10 cycles on FetchReach, 50 on
+        the other tasks).
+    seed : training seed.
+    **kw : further :class:`~navlit.gcrl.her_ddpg.HerConfig` fields (default: the reference values).
+
+    Returns
+    -------
+    list of dict, one per (task, processes): ``wall_s`` (slowest process), ``cpu_s`` (summed over
+    processes), ``epoch_wall_s`` (rank 0's training-loop seconds per epoch, as in the results
+    files), the per-process CPU seconds, the sizes and ``full_epoch_cycles``.
+
+    Used by ``python -m navlit.experiments gcrl --scaling`` (``book/results/gcrl/scaling.json``,
+    read in §6.5 of book/gcrl/fetch).
+    """
+    import torch.multiprocessing as mp
+
+    rows = []
+    for task in tasks:
+        for p in processes:
+            cfg = HerConfig.emulating(emulate, p, task=task, method=method, n_epochs=n_epochs, n_cycles=n_cycles,
+                                      seed=seed, **kw)
+            full = HerConfig(task=task).n_cycles
+            with tempfile.TemporaryDirectory(prefix="navlit_scaling_") as tmp:
+                run_dir = Path(tmp) / run_name(task, method, cfg.distance_threshold, emulate, seed)
+                load0 = os.getloadavg()[0]
+                t0 = time.perf_counter()
+                mp.start_processes(_timed_worker, args=(cfg, run_dir, p, dist.free_port()), nprocs=p, join=True,
+                                   start_method="spawn")
+                outer = time.perf_counter() - t0
+                recs = [_read_json(run_dir / f"timing_rank{r}.json") for r in range(p)]
+            last = recs[0]["history"][-1]
+            rows.append({"task": task, "method": method, "processes": p, "emulated_workers": emulate,
+                         "n_envs_per_process": cfg.n_envs, "batch_per_process": cfg.batch_size,
+                         "n_epochs": n_epochs, "n_cycles": n_cycles, "full_epoch_cycles": full,
+                         "n_test_rollouts": cfg.n_test_rollouts,
+                         "wall_s": max(r["wall_s"] for r in recs), "cpu_s": sum(r["cpu_s"] for r in recs),
+                         "cpu_s_per_process": [r["cpu_s"] for r in recs], "epoch_wall_s": recs[0]["epoch_wall_s"],
+                         "spawn_wall_s": outer, "load_avg_1m_before": load0, "load_avg_1m_after": os.getloadavg()[0],
+                         "env_steps": last["env_steps"], "updates": last["updates"],
+                         "reward_computations": last["reward_computations"], "success_rate": last["success_rate"]})
     return rows
