@@ -176,3 +176,75 @@ def test_verdict_report_names_the_source_and_the_same_map_contrast():
     text = plots.verdict_report({}, "quick", False, stages)
     assert text.startswith("No trained stage-5 agent")
     assert "stage4_m0091" in text and "exploits the map" in text
+
+
+# ------------------------------------------------------------------------------ Fig 5.6: planning-map paths
+SHORT = NavConfig.stage(1, episode_steps=400)
+
+
+@pytest.fixture(scope="module")
+def pmaps():
+    from navlit.nav import planning_maps
+
+    return planning_maps()
+
+
+def test_planning_paths_cut_the_episode_into_its_trips(pmaps):
+    from navlit.nav.agents import make_agent
+    from navlit.nav.evaluate import run_episodes
+    from navlit.nav.metrics import shortest_path_choice
+
+    m = pmaps["square"]
+    p = plots.planning_paths("wall-follower", m, episodes=2, config=SHORT, seed=5)
+    assert p["agent"] == "wall-follower" and p["episodes"] == 2 and p["steps"] == 400
+    # the same episodes, run directly: the trips partition every episode's positions, in order
+    seeds = np.random.SeedSequence(5).spawn(2)
+    agent_seed = int(np.random.SeedSequence([5, 0]).generate_state(1, np.uint32)[0])
+    traces = run_episodes(make_agent("wall-follower"), [m, m], SHORT, seeds, agent_seed)
+    for e, tr in enumerate(traces):
+        mine = [t for t in p["trips"] if t["episode"] == e]
+        assert [t["trip"] for t in mine] == list(range(len(mine)))
+        np.testing.assert_array_equal(np.concatenate([t["xy"] for t in mine]), tr.xy)
+        assert sum(t["reached"] for t in mine) == int(tr.goal_hit.sum())
+        right, decided = shortest_path_choice(tr)  # all trips: the count planning.json uses
+        assert sum(t["choice"] == 1 for t in mine) == right
+        assert sum(t["choice"] >= 0 for t in mine) == decided
+    for t in p["trips"]:  # every trip starts on the spawn cell; a reached one ends beside the goal
+        assert tuple(np.floor(t["xy"][0, ::-1]).astype(int)) == tuple(m.spawns[0])
+        if t["reached"]:
+            assert np.abs(np.floor(t["xy"][-1, ::-1]) - m.goals[0]).max() <= 1
+    later = [t for t in p["trips"] if t["trip"] >= 1]
+    assert p["decided"] == sum(t["choice"] >= 0 for t in later)
+    assert p["shortest"] == sum(t["choice"] == 1 for t in later)
+
+
+def test_planning_paths_oracle_always_shortest_left_hand_rule_never_on_the_wrench(pmaps):
+    for name in ("square", "wrench", "goal"):
+        p = plots.planning_paths("oracle", pmaps[name], config=SHORT)
+        assert p["decided"] >= 1 and p["shortest"] == p["decided"], name
+        assert all(t["choice"] == 1 for t in p["trips"] if t["reached"])
+    # Wrench: goal top right, the junction at the top of the stem; turning left there is the long way
+    w = plots.planning_paths("wall-follower", pmaps["wrench"], config=SHORT)
+    assert w["decided"] >= 1 and w["shortest"] == 0
+    rows = plots.planning_path_rows({"wrench": {"wall-follower": w}})
+    assert rows[0]["shortest %"] == 0.0 and rows[0]["decided"] == w["decided"]
+    fig = plots.plot_planning_paths({"wrench": {"wall-follower": w, "oracle": p}})
+    assert len(fig.axes) == 2 and f"0/{w['decided']} shortest" in fig.axes[0].get_title()
+
+
+def test_planning_paths_are_deterministic_and_check_their_input(pmaps):
+    a = plots.planning_paths("random", pmaps["goal"], episodes=2, config=SHORT, seed=3)
+    b = plots.planning_paths("random", pmaps["goal"], episodes=2, config=SHORT, seed=3)
+    assert len(a["trips"]) == len(b["trips"])
+    for ta, tb in zip(a["trips"], b["trips"]):
+        np.testing.assert_array_equal(ta["xy"], tb["xy"])
+    with pytest.raises(ValueError, match="episodes must be"):
+        plots.planning_paths("oracle", pmaps["goal"], episodes=0)
+    with pytest.raises(TypeError, match="maze must be a Maze"):
+        plots.planning_paths("oracle", pmaps["goal"].walls)
+    with pytest.raises(TypeError, match="config must be"):
+        plots.planning_paths("oracle", pmaps["goal"], config={"episode_steps": 10})
+    with pytest.raises(ValueError, match="unknown agent"):
+        plots.planning_paths("planner", pmaps["goal"])
+    with pytest.raises(ValueError, match="paths must map"):
+        plots.plot_planning_paths({})

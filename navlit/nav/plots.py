@@ -10,6 +10,8 @@ only draws or formats lives here:
   :func:`plot_learning_curves` (Fig A.1);
 * :func:`layer_rows` (Fig 5.2 as a table, read from the model object), :func:`stage_rows`
   (§5.4.1), :func:`metric_rows` (§5.4.2 summaries as ``mean ± std``), :class:`Table`;
+* :func:`planning_paths`, :func:`plot_planning_paths`, :func:`planning_path_rows` (Fig 5.6) —
+  the trips of an agent on the Square / Wrench / Goal maps with their route choices;
 * :func:`exploitation_verdict` — the chapter's question as a computed answer: does an agent
   exploit a map (Latency 1:>1 above 1, Distance-inefficiency near the oracle's)?
 
@@ -33,7 +35,8 @@ __all__ = ["METRIC_LABELS", "AGENT_STYLE", "record_episode", "top_view", "show_t
            "plot_history", "exploitation_verdict", "verdict_sentence", "verdict_report", "THESIS_PLANNING",
            "RESULT_FILES", "THESIS_STEPS", "load_results", "stage_label", "condition_label",
            "find_checkpoint", "placeholder", "central_share", "status_sentence", "stage_sentences",
-           "planning_sentence", "run_rows", "stage_panels", "unseen_curves", "planning_rows"]
+           "planning_sentence", "run_rows", "stage_panels", "unseen_curves", "planning_rows",
+           "ROUTE_STYLE", "planning_paths", "plot_planning_paths", "planning_path_rows"]
 
 #: Axis / column labels of the §5.4.2 metrics (and the §5.5.1 choice rate).
 METRIC_LABELS = {"reward": "reward", "goal_hits": "goal hits", "latency_1_gt_1": "Latency 1:>1",
@@ -912,3 +915,144 @@ def verdict_report(verdicts: dict, source: str = "committed", partial: bool = Fa
 def action_names(actions) -> list[str]:
     """Names of action indices (:data:`navlit.nav.env.ACTIONS`)."""
     return [ACTIONS[int(a)] for a in np.asarray(actions).reshape(-1)]
+
+
+# ------------------------------------------------------------------------------ Fig 5.6: paths on the planning maps
+#: Colours of a trip's route on the planning maps (Fig 5.6).
+ROUTE_STYLE = {1: dict(color=viz.COLORS["blue"], label="shortest route"),
+               0: dict(color=viz.COLORS["vermillion"], label="longer route"),
+               -1: dict(color="0.55", label="undecided")}
+
+
+def planning_paths(agent, maze, episodes: int = 1, config: NavConfig | None = None, seed: int = 0) -> dict:
+    """Fig 5.6 data: the trips of ``agent`` on a planning map (§5.5.1), each with its route choice.
+
+    Runs ``episodes`` episodes side by side (:func:`navlit.nav.evaluate.run_episodes`, episode
+    ``e`` with env seed ``SeedSequence(seed).spawn(episodes)[e]``) and cuts each into trips, from
+    every (re)spawn to the next goal hit or the episode's end (:func:`navlit.nav.metrics.trips`);
+    each trip's choice is that of :func:`navlit.nav.metrics.trip_choice`, so the counts are the
+    ones behind the shortest-path choice rate of ``planning.json``.
+
+    Parameters
+    ----------
+    agent : an :class:`~navlit.nav.agents.Agent` or a scripted agent's name.
+    maze : the planning :class:`~navlit.nav.mazes.Maze` (:func:`navlit.nav.mazes.planning_maps`).
+    episodes : episodes run.
+    config : :class:`~navlit.nav.env.NavConfig`; default stage 1's rules (the goal and spawn of
+        the map file, as in the planning evaluation) with 1200-step episodes.
+    seed : seed of the episodes; the agent's seed is derived from it.
+
+    Returns
+    -------
+    dict with ``maze``, ``agent`` (its name), ``episodes``, ``steps`` (per episode), ``trips``: a
+    list of dicts ``episode``, ``trip`` (0 = the exploration trip before the first goal hit),
+    ``xy`` (n, 2) float positions (x, y) in cells from the spawn on, ``reached`` (ended at the
+    goal), ``choice`` (1 shortest route, 0 the longer one, -1 undecided); and the counts over the
+    trips after the first goal hit: ``shortest`` and ``decided`` (choice 0 or 1).
+    """
+    from .agents import make_agent
+    from .evaluate import run_episodes
+    from .mazes import Maze
+    from .metrics import choice_markers, trip_choice, trips
+
+    if isinstance(agent, str):
+        agent = make_agent(agent)
+    if not (hasattr(agent, "initial_state") and hasattr(agent, "act")):
+        raise TypeError(f"agent must have initial_state(env, seed) and act(obs, info, state), "
+                        f"got {type(agent).__name__}")
+    if not isinstance(maze, Maze):
+        raise TypeError(f"maze must be a Maze, got {type(maze).__name__}")
+    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    config = NavConfig.stage(1) if config is None else config
+    if not isinstance(config, NavConfig):
+        raise TypeError(f"config must be a NavConfig, got {type(config).__name__}")
+    episodes = int(episodes)
+    seeds = np.random.SeedSequence(int(seed)).spawn(episodes)
+    agent_seed = int(np.random.SeedSequence([int(seed), 0]).generate_state(1, np.uint32)[0])
+    traces = run_episodes(agent, [maze] * episodes, config, seeds, agent_seed)
+    out, shortest, decided = [], 0, 0
+    for e, tr in enumerate(traces):
+        xy = np.asarray(tr.xy, np.float64)
+        markers: dict = {}
+        start = 0
+        for k, ((cells, reached), spawn) in enumerate(zip(trips(tr), tr.spawns)):
+            key = (int(spawn[0]), int(spawn[1]))
+            if key not in markers:
+                markers[key] = choice_markers(tr.walls, key, tr.goal)
+            choice = trip_choice(cells, reached, *markers[key])
+            out.append({"episode": e, "trip": k, "xy": xy[start:start + len(cells)], "reached": bool(reached),
+                        "choice": int(choice)})
+            start += len(cells)
+            if k >= 1 and choice >= 0:
+                decided += 1
+                shortest += choice
+    return {"maze": maze, "agent": getattr(agent, "name", type(agent).__name__), "episodes": episodes,
+            "steps": int(config.episode_steps), "trips": out, "shortest": shortest, "decided": decided}
+
+
+def plot_planning_paths(paths: dict, after_first_hit: bool = True, scale: int = 12, alpha: float = 0.45):
+    """Fig 5.6: the paths of each agent (columns) on each planning map (rows), overlaid on the top
+    view: blue the trips that took the shortest route, vermillion the longer one, grey
+    undecided; the goal orange, the spawn a black dot.
+
+    Parameters
+    ----------
+    paths : ``{map name: {agent label: planning_paths(...) dict}}``.
+    after_first_hit : draw only the trips after the first goal hit (the exploitation phase, where
+        an agent with a map would take the shortest route); else every trip.
+    scale : pixels per cell of the top view.
+    alpha : opacity of each path.
+
+    Returns
+    -------
+    the figure; each panel's title gives shortest / decided trips after the first hit.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    from .render import top_down
+
+    if not paths or not all(paths.values()):
+        raise ValueError("paths must map each map name to a non-empty {agent: planning_paths(...)} dict")
+    maps = list(paths)
+    agents = list(dict.fromkeys(a for by_agent in paths.values() for a in by_agent))
+    fig, axes = plt.subplots(len(maps), len(agents), figsize=(2.3 * len(agents), 2.45 * len(maps)),
+                             squeeze=False, layout="constrained")
+    for i, pm in enumerate(maps):
+        for j, name in enumerate(agents):
+            ax = axes[i, j]
+            p = paths[pm].get(name)
+            if p is None:
+                ax.axis("off")
+                continue
+            m = p["maze"]
+            _image(ax, top_down(m, scale=scale))
+            for trip in p["trips"]:
+                if (after_first_hit and trip["trip"] == 0) or len(trip["xy"]) < 2:
+                    continue
+                xy = trip["xy"] * scale - 0.5
+                ax.plot(xy[:, 0], xy[:, 1], color=ROUTE_STYLE[trip["choice"]]["color"], lw=0.9, alpha=alpha)
+            ax.plot((m.spawns[:, 1] + 0.5) * scale - 0.5, (m.spawns[:, 0] + 0.5) * scale - 0.5, "o",
+                    color=viz.COLORS["black"], ms=4)
+            n_trips = sum(1 for t in p["trips"] if t["trip"] >= 1)
+            ax.set_title(f"{_style(name)['label'].split(' (')[0]}\n{p['shortest']}/{p['decided']} shortest"
+                         f" ({n_trips} trips)", fontsize=8)
+        axes[i, 0].set_ylabel(pm)
+    handles = [Line2D([], [], color=s["color"], lw=1.5, label=s["label"]) for s in ROUTE_STYLE.values()]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8)
+    return fig
+
+
+def planning_path_rows(paths: dict) -> list[dict]:
+    """One row per map and agent of :func:`plot_planning_paths`' input: episodes, trips after the
+    first goal hit, how many of them were decided and how many took the shortest route."""
+    rows = []
+    for pm, by_agent in paths.items():
+        for name, p in by_agent.items():
+            later = [t for t in p["trips"] if t["trip"] >= 1]
+            rows.append({"map": pm, "agent": name, "episodes": p["episodes"], "steps": p["steps"],
+                         "trips after the first hit": len(later), "decided": p["decided"],
+                         "shortest": p["shortest"],
+                         "shortest %": 100.0 * p["shortest"] / p["decided"] if p["decided"] else None})
+    return rows
