@@ -570,13 +570,13 @@ CLAIMS: tuple[Claim, ...] = (
           "ours needs far fewer reward computations than HER for the same success", "qualitative (Fig 6.2)",
           "reproduced if, on FetchReach and FetchPush, HER's reward computations at its first 0.9 success "
           "exceed ours at ours; partly if on one", _GC, _m_reward_count),
-    Claim("ch7-drl-no-map", 7, "Ch 7, §5.6",
+    Claim("ch7-drl-no-map", 7, "Ch 7 text, §5.6",
           "\"we do not have a navigation driven DRL algorithm that learns to build a map in novel "
           "environments\"", "Latency 1:>1 ≈ 1 on unseen maps (Fig 5.5)",
           "reproduced if NavA3C+D1D2L (most training maps) on the 100 unseen maps fails Chapter 5's "
           "exploitation verdict against the wall follower and the oracle",
           ("nav/unseen.json",), _m_drl_no_map),
-    Claim("ch7-hybrid", 7, "Ch 7, Fig 7.1",
+    Claim("ch7-hybrid", 7, "Ch 7 text, Fig 7.1",
           "hypothesis: classical mapping and planning above the controller gives the map exploitation "
           "DRL does not learn", "proposed only",
           "reproduced if the hybrid passes the exploitation verdict on the unseen maps and NavA3C+D1D2L "
@@ -605,13 +605,13 @@ def check_claim(claim: Claim, results=None) -> dict:
 
     Returns
     -------
-    dict with ``chapter``, ``section``, ``claim``, ``thesis``, ``navlit`` (text), ``value`` (the
+    dict with ``key``, ``chapter``, ``section``, ``claim``, ``thesis``, ``navlit`` (text), ``value`` (the
     main number, None when not measured), ``verdict`` (one of :data:`VERDICTS`), ``rule``, ``files``.
     """
     if not isinstance(claim, Claim):
         raise TypeError(f"claim must be a Claim, got {type(claim).__name__}")
     load = results if callable(results) else loader(results)
-    row = {"chapter": claim.chapter, "section": claim.section, "claim": claim.claim, "thesis": claim.thesis,
+    row = {"key": claim.key, "chapter": claim.chapter, "section": claim.section, "claim": claim.claim, "thesis": claim.thesis,
            "navlit": "", "value": None, "verdict": NOT_MEASURED, "rule": claim.rule, "files": list(claim.files)}
     try:
         files = {name: load(*name.split("/", 1)) for name in claim.files}
@@ -643,10 +643,11 @@ def claims_table(results=None, claims=CLAIMS) -> list[dict]:
 
     Returns
     -------
-    list of row dicts, in the order of ``claims``.
+    list of row dicts (:func:`check_claim`, with ``no.`` the row number from 1), in the order of
+    ``claims``.
     """
     load = loader(results)
-    return [check_claim(c, load) for c in claims]
+    return [{"no.": k + 1, **check_claim(c, load)} for k, c in enumerate(claims)]
 
 
 def verdict_summary(rows) -> str:

@@ -58,7 +58,9 @@ def plot_snapshots(snaps, axes=None):
     for ax, s in zip(axes, snaps):
         img = np.choose(s["cells"] + 1, [0.6, 1.0, 0.0]).astype(float)
         H, W = img.shape
-        ax.imshow(img, cmap="gray", vmin=0, vmax=1, extent=(0, W, H, 0))
+        # origin given explicitly: the book's style draws images with origin "lower"
+        ax.imshow(img, cmap="gray", vmin=0, vmax=1, extent=(0, W, H, 0), origin="upper")
+        ax.grid(False)
         p = s["path"]
         ax.plot(p[:, 0], p[:, 1], color="#0072B2", lw=1.2, label="path")
         if len(s["waypoints"]):
@@ -70,7 +72,7 @@ def plot_snapshots(snaps, axes=None):
         ax.set_title(f"step {s['step']}: {known}")
         ax.set_xticks([])
         ax.set_yticks([])
-    axes[0].legend(loc="lower left", fontsize=7)
+    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     return axes
 
 
