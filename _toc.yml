@@ -26,6 +26,9 @@ parts:
     chapters:
       - file: book/gcrl/index
       - file: book/gcrl/fetch
+  - caption: "Chapter 7: The hierarchical hybrid"
+    chapters:
+      - file: book/hybrid/index
   - caption: API reference
     chapters:
       - file: book/api/index

@@ -255,9 +255,10 @@ def _m_faster(files):
     verdict = (REPRODUCED if bp_all and all(dd.values()) else PARTLY if bp_all or any(dd.values())
                else NOT_REPRODUCED)
     lo = min(v for v in bp.values() if v is not None) if any(v is not None for v in bp.values()) else None
-    text = (f"fastest BP reaches MH's 100-CPU-s energy {lo:.0f}x or more sooner than MH on "
-            f"{sum(v is not None and v > 1 for v in bp.values())}/{len(bp)} datasets; the thesis' DD (Alg 2) "
-            f"reaches it on {sum(dd.values())}/{len(dd)}")
+    n_bp = sum(v is not None and v > 1 for v in bp.values())
+    text = ((f"fastest BP reaches MH's 100-CPU-s energy {lo:.0f}x or more sooner than MH on " if lo is not None
+             else "no BP schedule reaches MH's 100-CPU-s energy sooner than MH on ")
+            + f"{n_bp}/{len(bp)} datasets; the thesis' DD (Alg 2) reaches it on {sum(dd.values())}/{len(dd)}")
     return lo, text, verdict
 
 
@@ -423,7 +424,7 @@ def _m_no_goal_reward(files):
 
 
 def _m_reward_count(files):
-    ratios, parts = [], []
+    ok, ratios, parts = [], [], []
     for task in ("FetchReach", "FetchPush"):
         first = {}
         for m in ("her", "ours"):
@@ -431,11 +432,16 @@ def _m_reward_count(files):
             first[m] = min((h["reward_computations"] for h in hits if h), default=None)
         if first["her"] and first["ours"]:
             ratios.append(first["her"] / first["ours"])
+            ok.append(ratios[-1] > 1)
             parts.append(f"{task} {ratios[-1]:.0f}x")
-    if not ratios:
-        raise NotMeasured("neither method reached 0.9 on both tasks")
-    return min(ratios), ("HER needs more reward computations than ours to first reach 0.9 success: "
-                         + ", ".join(parts)), all_or_some([r > 1 for r in ratios])
+        elif first["her"] or first["ours"]:  # only one of them got there: it needed fewer
+            ok.append(first["ours"] is not None)
+            parts.append(f"{task}: only {'ours' if first['ours'] else 'HER'} reached 0.9")
+    if not ok:
+        raise NotMeasured("neither method reached 0.9 success on either task")
+    return (min(ratios) if ratios else float(sum(ok))), \
+        ("HER's reward computations at its first 0.9 success over ours at ours: " + ", ".join(parts)), \
+        all_or_some(ok)
 
 
 # --- Chapter 7 --------------------------------------------------------------------------------

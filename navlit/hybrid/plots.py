@@ -13,7 +13,7 @@ import numpy as np
 from .agent import HybridAgent
 
 __all__ = ["run_snapshots", "plot_snapshots", "architecture_figure", "layer_names", "agent_label", "unseen_table",
-           "planning_table"]
+           "planning_table", "results_sentence"]
 
 
 def run_snapshots(maze, at=(40, 150, 600), *, seed: int = 0, config=None, agent=None) -> list[dict]:
@@ -181,3 +181,29 @@ def planning_table(rows) -> list[dict]:
         rec["goal hits"] = float(np.mean(hits)) if hits else None
         table.append({k: (f"{v:.1f}" if isinstance(v, float) else v) for k, v in rec.items()})
     return table
+
+
+def results_sentence(unseen_rows, planning_rows) -> str:
+    """The sentence of the Chapter 7 page that reads the results tables: the hybrid's three
+    target metrics against Chapter 5's NavA3C+D1D2L (computed from the rows; missing rows are
+    said to be missing)."""
+    from .claims import NotMeasured, hybrid_targets, nava3c_row, pick_row
+
+    main = {t["metric"]: t for t in hybrid_targets(unseen_rows, planning_rows)}
+    try:
+        hyb = pick_row(unseen_rows, "hybrid")["mean"]
+    except NotMeasured:
+        return "The result files hold no hybrid row on the unseen maps yet."
+    out = (f"The hybrid's Latency 1:>1 is {main['latency_1_gt_1']['detail']} and its Distance-inefficiency "
+           f"{main['distance_inefficiency']['detail']} on the unseen maps, with {hyb['goal_hits']:.1f} goal hits "
+           f"per episode")
+    try:
+        nav = nava3c_row(unseen_rows)
+        m = nav["mean"]
+        f2 = {k: "–" if m.get(k) is None else f"{m[k]:.2f}" for k in ("latency_1_gt_1", "distance_inefficiency")}
+        out += (f"; NavA3C+D1D2L ({nav.get('n_train_maps')} training maps) has {f2['latency_1_gt_1']} and "
+                f"{f2['distance_inefficiency']} with {m['goal_hits']:.1f} goal hits")
+    except NotMeasured:
+        out += "; the files hold no NavA3C+D1D2L row"
+    return out + (f". On the planning maps the hybrid takes the shortest route in "
+                  f"{main['shortest_path_choice']['detail']} of the episodes.")
