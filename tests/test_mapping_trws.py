@@ -14,7 +14,16 @@ def all_maps(n):
 
 
 def min_energy(g, t):
-    return min(F.energy(g, t, x) for x in all_maps(g.n_cells))
+    """The minimum of eq (2.15) over all 2^N maps (vectorised over the maps, one factor at a time)."""
+    t = F.factor_tables(g, t)
+    X = all_maps(g.n_cells)
+    total = np.zeros(len(X))
+    for f in range(g.n_factors):
+        s, e = g.factor_ptr[f], g.factor_ptr[f + 1]
+        occ = X[:, g.cell_index[s:e]]
+        first = np.where(occ.any(1), occ.argmax(1), e - s)
+        total += np.r_[t.theta_first[s:e], t.theta_none[f]][first]
+    return float(total.min())
 
 
 def random_graph(seed, shape=(3, 4), n_factors=8, max_len=5):
@@ -146,3 +155,25 @@ def test_bad_input():
         T.trws(g, MODELS[0], init="bp")
     with pytest.raises(TypeError, match="model"):
         T.trws(g, "pcsm")
+
+
+# --------------------------------------------------------------------------- protocol
+def test_trws_record_compares_with_committed_traces(tmp_path):
+    from navlit.mapping import problems, protocols
+    from navlit.results import read_result
+
+    prob = problems.make_problem("procedural", duration_s=1.0, seed=2)
+    zero = mapping.energy(prob.graph, MODELS[0], np.zeros(prob.graph.shape, bool))
+    committed = {"algorithms": {"mh_heat": {"final_energy": zero, "best_energy": zero},
+                                "bp_sum_sequential": {"best_energy": zero - 1.0},
+                                "dd": {"best_energy": zero, "info": {"best_dual": -1e9}}},
+                 "cpu_s_to_mh_heat_final_energy": {"mh_heat": 1.0}}
+    rec = protocols.trws_record(prob, 0.5, committed=committed)
+    tr = rec["trace"]
+    assert len(tr["cpu_s"]) == rec["passes"] >= 1 and sorted(tr) == sorted(
+        ["cpu_s", "energy", "rounded_energy", "best_energy", "dual"])
+    assert rec["best_dual"] <= rec["best_energy"] <= zero
+    cmp = rec["comparison"]
+    assert cmp["cpu_s_to_mh_heat_final_energy"]["trws_icm"] == tr["cpu_s"][0]  # ICM beats all free at once
+    assert cmp["cpu_s_to_dd_best_dual"] == tr["cpu_s"][0]
+    assert 0 <= rec["relative_gap"] and "scores" in rec

@@ -10,7 +10,9 @@ algorithm) and ``summary.json`` (accuracy table, CPU seconds to reach MH's final
 provenance sidecar. ``--rerun KEYS`` recomputes only those algorithms (e.g. after changing them).
 ``--summary-only`` rebuilds ``summary.json`` from the traces in ``--out``;
 ``--bench-only`` runs the benchmark (:func:`navlit.mapping.protocols.benchmark`) into ``bench.json``
-instead. The protocol is :func:`navlit.mapping.protocols.run_experiment`.
+instead. ``--trws-only`` runs §2.8's TRW-S (:func:`navlit.mapping.protocols.trws_experiment`) on the
+data sets for ``--trws-budget`` CPU seconds each and writes ``traces_trws_<dataset>.json``, beside
+(not over) the committed traces. The protocol is :func:`navlit.mapping.protocols.run_experiment`.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import time
 from pathlib import Path
 
 from .. import config
-from ..mapping.protocols import DATASETS_FULL, FIG_2_3, benchmark, run_experiment, write_summary
+from ..mapping.protocols import DATASETS_FULL, FIG_2_3, benchmark, run_experiment, trws_experiment, write_summary
 from ..mapping.suite import ALGORITHMS
 from ..results import provenance, write_result
 
@@ -41,6 +43,9 @@ def add_arguments(p) -> None:
                    help="skip the LP / exact-MAP check on a cave subgraph (lp_check.json)")
     p.add_argument("--summary-only", action="store_true",
                    help="only rebuild summary.json in --out from the traces_<dataset>.json there")
+    p.add_argument("--trws-only", action="store_true",
+                   help="only run TRW-S + ICM (§2.8) into traces_trws_<dataset>.json, compared with the traces there")
+    p.add_argument("--trws-budget", type=float, default=None, help="CPU s per TRW-S run (default 40 full, 2 else)")
     p.add_argument("--bench-only", action="store_true",
                    help="only run `python -m navlit.bench mapping` (full size with --full) into bench.json")
 
@@ -54,6 +59,7 @@ def _settings(args) -> dict:
             "duration": args.duration or (150.0 if full else 30.0),
             "seed": int(args.seed), "dd_steps": not args.no_dd_steps, "lp_check": not args.no_lp_check,
             "rerun": [a for a in args.rerun.split(",") if a],
+            "trws_budget": getattr(args, "trws_budget", None),
             "reuse_stale": bool(getattr(args, "reuse_stale", False)),
             "ckpt": str(args.ckpt or config.REPO_ROOT / "_build" / "mapping_ckpt")}
 
@@ -74,6 +80,9 @@ def run(args) -> None:
         write_summary(args.out)
         return print(f"wrote {args.out / 'summary.json'}")
     s = _settings(args)
+    if getattr(args, "trws_only", False):
+        trws_experiment(s, args.out, full=bool(args.full))
+        return None
     unknown = [a for a in s["algorithms"] + s["rerun"] if a not in ALGORITHMS]
     if unknown:
         raise SystemExit(f"unknown algorithms {unknown}; choose from {sorted(ALGORITHMS)}")

@@ -13,6 +13,7 @@ unless ``settings["reuse_stale"]``.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
 import types
@@ -29,10 +30,11 @@ from .local import LocalSearch
 from .lp import local_polytope_lp
 from .problems import make_problem
 from .suite import ALGORITHMS, FIG_2_3, run_algorithm, score
+from .trws import trws
 
 __all__ = ["CODE", "DATASETS_FULL", "DD_STEPS", "LP_STRIDE", "LP_KEYS", "FIG_2_3", "checkpoint", "downsample", "run_one",
            "run_experiment", "dd_steps", "lp_check", "benchmark", "reach_times", "summary_entry", "warm_up",
-           "summary_from_results", "write_summary", "peer_agreement"]
+           "summary_from_results", "write_summary", "peer_agreement", "TRWS_BUDGET", "trws_record", "trws_experiment"]
 
 DATASETS_FULL = ("cave", "hospital_section", "intel")
 #: the modules the checkpointed records depend on (with what they import: :func:`navlit.results.code_files`)
@@ -249,6 +251,109 @@ def write_summary(folder, settings: dict | None = None) -> dict:
                             settings=summary["settings"], rebuilt_from=sorted(
                                 f"traces_{d}.json" for d in summary["datasets"])))
     return summary
+
+
+#: TRW-S's CPU budget per data set in seconds (full / quick)
+TRWS_BUDGET = {True: 40.0, False: 2.0}
+
+
+def trws_record(problem, budget: float, *, icm: bool = True, committed: dict | None = None) -> dict:
+    """Run TRW-S (:func:`navlit.mapping.trws.trws`, rounded beliefs polished by ICM when ``icm``) on
+    ``problem`` for ``budget`` CPU seconds, after a warm-up on every 50th ray (numba compilation
+    and cache loading stay out of the trace); return its record.
+
+    Parameters
+    ----------
+    problem : MappingProblem
+        The data set (its factor graph is solved with the PCSM, eq 2.28).
+    budget : float
+        CPU seconds of the timed run.
+    icm : bool
+        Polish every rounded map by ICM inside the timed loop.
+    committed : dict, optional
+        The data set's committed Fig 2.3 traces (``traces_<dataset>.json``): MH + heat map's final
+        energy is then the target, and the record compares TRW-S with MH, BP and DD there.
+
+    Returns
+    -------
+    dict
+        ``trace`` (CPU seconds, energy, rounded energy, best energy, dual bound after each pass),
+        ``best_energy``, ``best_dual``, ``gap`` and ``relative_gap`` (to the best energy), ``passes``,
+        map ``scores`` (simulated data sets) and, with ``committed``, ``comparison``.
+    """
+    g = problem.graph
+    model = PiecewiseConstant()
+    trws(g.subgraph(np.arange(0, g.n_factors, 50)), model, max_iters=3, icm=icm)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = trws(g, model, max_iters=1_000_000, cpu_budget_s=budget, icm=icm)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    tr = {k: np.asarray(v, float) for k, v in res.trace.items()}
+    best_dual = float(res.info["best_dual"])
+    rec = {"label": res.name, "icm": icm, "budget_cpu_s": budget, "passes": res.info["iterations"],
+           "best_energy": res.best_energy, "best_rounded_energy": float(tr["rounded_energy"].min()),
+           "best_dual": best_dual, "gap": res.best_energy - best_dual,
+           "relative_gap": (res.best_energy - best_dual) / abs(res.best_energy),
+           "cpu_s": float(tr["cpu_s"][-1]), "cpu_s_per_pass": float(tr["cpu_s"][-1] / len(tr["cpu_s"])),
+           "wall_s": wall, "process_cpu_s": cpu, "load_avg_1m": os.getloadavg()[0],
+           "trace": {k: v.tolist() for k, v in tr.items()},
+           "problem": {"rays": g.n_factors, "edges": g.n_edges, "observed_cells": int(g.observed.sum())}}
+    if problem.truth is not None:
+        rec["scores"] = score(res, problem.truth.occupied, g.observed)
+    if committed is not None:
+        recs = committed["algorithms"]
+        target = recs["mh_heat"]["final_energy"]
+
+        def reach(values):
+            hit = np.flatnonzero(np.minimum.accumulate(values) <= target)
+            return float(tr["cpu_s"][hit[0]]) if hit.size else None
+
+        def first_pass_below(bound):
+            hit = np.flatnonzero(tr["dual"] >= bound)
+            return float(tr["cpu_s"][hit[0]]) if hit.size else None
+
+        dd_dual = max(float(recs[k]["info"]["best_dual"]) for k in ("dd", "dd_polyak", "dd_ls") if k in recs)
+        bp = {k: recs[k]["best_energy"] for k in ("bp_sum_random", "bp_sum_sequential") if k in recs}
+        rec["comparison"] = {
+            "mh_heat_final_energy": target,
+            "cpu_s_to_mh_heat_final_energy": {"trws_icm": reach(tr["best_energy"]),
+                                              "trws_rounded": reach(tr["rounded_energy"]),
+                                              **committed["cpu_s_to_mh_heat_final_energy"]},
+            "bp_best_energy": bp, "dd_best_dual": dd_dual,
+            "cpu_s_to_dd_best_dual": first_pass_below(dd_dual),
+            "dual_gap_to_mh_heat": (target - best_dual) / abs(target),
+            "dual_gap_to_best_bp": (min(bp.values()) - best_dual) / abs(min(bp.values())) if bp else None}
+    return rec
+
+
+def trws_experiment(s: dict, out, *, full: bool) -> dict:
+    """§2.8: TRW-S on every data set of ``s["datasets"]`` for ``s["trws_budget"]`` CPU seconds each
+    (checkpointed per data set), compared with the committed Fig 2.3 traces
+    (``traces_<dataset>.json`` in ``out``, read, not rewritten). Writes
+    ``traces_trws_<dataset>.json`` with provenance into ``out``; returns ``{dataset: record}``."""
+    out = Path(out)
+    budget = float(s.get("trws_budget") or TRWS_BUDGET[bool(full)])
+    records = {}
+    for dataset in s["datasets"]:
+        t0 = time.perf_counter()
+        ck = Checkpoint(s["ckpt"], {"trws_budget": budget, "duration": s["duration"], "seed": s["seed"]},
+                        prefix=f"{dataset}-trws-", code=("navlit.mapping.trws",),
+                        reuse_stale=bool(s.get("reuse_stale", False)))
+        committed_path = out / f"traces_{dataset}.json"
+        committed = json.loads(committed_path.read_text()) if committed_path.exists() else None
+
+        def compute():
+            problem = make_problem(dataset, duration_s=s["duration"], seed=s["seed"])
+            return trws_record(problem, budget, committed=committed)
+
+        rec = ck.cached("trws_icm", compute)
+        rec["dataset"] = dataset
+        records[dataset] = rec
+        prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[s["seed"]], settings={**s, "trws_budget": budget},
+                          checkpoints=ck.summary(), compared_with=committed_path.name if committed else None)
+        write_result(out / f"traces_trws_{dataset}.json", rec, prov)
+        print(dataset, f"TRW-S + ICM: best energy {rec['best_energy']:.6g}, bound {rec['best_dual']:.6g}, "
+              f"{rec['passes']} passes in {rec['cpu_s']:.1f} CPU-s")
+    return records
 
 
 LP_STRIDE = {True: 100, False: 400}  # every k-th ray of the cave run (full / quick)
