@@ -45,7 +45,7 @@ def add_arguments(p) -> None:
                    help="only rebuild summary.json in --out from the traces_<dataset>.json there")
     p.add_argument("--trws-only", action="store_true",
                    help="only run TRW-S + ICM (§2.8) into traces_trws_<dataset>.json, compared with the traces there")
-    p.add_argument("--trws-budget", type=float, default=None, help="CPU s per TRW-S run (default 40 full, 2 else)")
+    p.add_argument("--trws-budget", type=float, default=None, help="CPU s per TRW-S run (default 60 full, 2 else)")
     p.add_argument("--bench-only", action="store_true",
                    help="only run `python -m navlit.bench mapping` (full size with --full) into bench.json")
 

@@ -254,7 +254,7 @@ def write_summary(folder, settings: dict | None = None) -> dict:
 
 
 #: TRW-S's CPU budget per data set in seconds (full / quick)
-TRWS_BUDGET = {True: 40.0, False: 2.0}
+TRWS_BUDGET = {True: 60.0, False: 2.0}
 
 
 def trws_record(problem, budget: float, *, icm: bool = True, committed: dict | None = None) -> dict:
