@@ -248,3 +248,60 @@ def test_planning_paths_are_deterministic_and_check_their_input(pmaps):
         plots.planning_paths("planner", pmaps["goal"])
     with pytest.raises(ValueError, match="paths must map"):
         plots.plot_planning_paths({})
+
+
+def test_planning_paths_sentence_counts_and_quotes_the_file(pmaps):
+    w = plots.planning_paths("wall-follower", pmaps["wrench"], config=SHORT)
+    o = plots.planning_paths("oracle", pmaps["wrench"], config=SHORT)
+    r = _row("NavA3C+D1D2L", "trained", 1, "planning", [0], 1000, planning_map="wrench")
+    r["mean"]["shortest_path_choice"], r["std"]["shortest_path_choice"] = 0.25, 0.5
+    text = plots.planning_paths_sentence({"wrench": {"wall-follower": w, "oracle": o}}, "ckpt",
+                                         {"episodes": 100, "rows": [r]})
+    assert text.startswith("In this episode of 400 steps per map (NavA3C+D1D2L: ckpt)")
+    assert f"wall follower: 0 of {w['decided']} on the wrench map, 0 %" in text
+    assert f"oracle: {o['decided']} of {o['decided']} on the wrench map, 100 %" in text
+    assert "Over the 100 episodes per map of `planning.json`, the agent trained on 1000 maps chose the " \
+           "shortest route 25.0 ± 50.0 % on the wrench map" in text
+    with pytest.raises(ValueError, match="paths is empty"):
+        plots.planning_paths_sentence({}, "x")
+
+
+def _bench(a2c=2_000.0, a3c=1_000.0, peer=None):
+    rows = [{"metric": "env_fps", "value": 30_000.0, "cpu_rate": 40_000.0, "unit": "frames/s", "target": 20_000,
+             "meets_target": True, "load_avg_1m": 3.0, "setup": "one env"},
+            {"metric": "vec_env_fps", "value": 50_000.0, "cpu_rate": 55_000.0, "unit": "env-steps/s per core",
+             "load_avg_1m": 5.0},
+            {"metric": "train_steps_per_s", "value": a2c, "cpu_rate": 600.0, "unit": "env-steps/s", "target": 1_000,
+             "meets_target": a2c >= 1_000, "load_avg_1m": 4.0},
+            {"metric": "a3c_steps_per_s", "value": a3c, "cpu_rate": 400.0, "unit": "env-steps/s", "load_avg_1m": 4.0},
+            {"metric": "vizdoom_fps", "value": peer, "cpu_rate": peer, "unit": "frames/s", "load_avg_1m": 4.0,
+             **({} if peer else {"status": "not available: vizdoom is not installed (pip install vizdoom)"})},
+            {"metric": "peers", "value": {}, "unit": "frames/s"}]
+    if peer:
+        rows.append({"metric": "ratio_vs_fastest_peer", "value": 30_000.0 / peer, "cpu_ratio": 40_000.0 / peer,
+                     "peer": "vizdoom", "target": 5.0, "meets_target": 30_000.0 / peer >= 5})
+    else:
+        rows.append({"metric": "ratio_vs_fastest_peer", "value": None, "unit": "x",
+                     "status": "not available: no peer measured"})
+    return {"rows": rows}
+
+
+def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
+    prov = {"date": "2026-12-16T20:00:00+00:00", "machine": {"cores": 2, "cpu": "AMD EPYC", "load_avg_1m": 4.0}}
+    text = plots.bench_sentence(_bench(peer=4_000.0), prov)
+    assert "at a load average of 3.0–5.0" in text and "on 2 cores (AMD EPYC)" in text
+    assert "30,000 frames/s wall clock (40,000 per CPU second): it meets the 20,000 frames/s target" in text
+    assert "navlit is 7.5× the fastest peer (vizdoom) on the wall clock and 10.0× per CPU second: it meets" in text
+    # 600 env-steps per CPU second x 2 cores = 1,200 >= 1,000
+    assert "it meets the 1,000 target on the wall clock; per CPU second times the 2 cores" in text
+    assert "A2C is 2.0× faster here (per CPU second 600 against 400)" in text and "is also the trainer" in text
+    slow = plots.bench_sentence(_bench(a2c=500.0, a3c=800.0), prov)
+    assert "ViZDoom is not available: vizdoom is not installed" in slow
+    assert "The ratio to the peers is not available: no peer measured." in slow
+    assert "it misses the 1,000 target" in slow and "A3C is 1.6× faster here" in slow
+    assert "is not faster but is the trainer that resumes" in slow
+    rows = plots.bench_rows(_bench())
+    assert [r["key"] for r in rows] == ["env_fps", "vec_env_fps", "train_steps_per_s", "a3c_steps_per_s",
+                                        "vizdoom_fps"]
+    assert rows[0]["wall-clock rate"] == "30,000" and rows[0]["per CPU second"] == "40,000"
+    assert rows[-1]["wall-clock rate"] == "–" and rows[-1]["setup"].startswith("not available")

@@ -11,13 +11,18 @@ Rows (``metric``):
 * ``train_steps_per_s`` — env-steps/s of the A2C training entry point
   (:func:`navlit.nav.a2c.train`) end to end (rollout, model, losses, optimiser) on all the cores
   of this process (2 here: one synchronous worker per core), timed over a fixed number of updates
-  after a warm-up episode; ``train_steps_per_s_1_worker`` the same with one worker (full mode).
+  after a warm-up episode; ``train_steps_per_s_1_worker`` the same with one worker, and
+  ``a3c_steps_per_s`` the asynchronous trainer (:mod:`navlit.nav.a3c`) on the same envs and
+  cores (full mode only).
 * ``vizdoom_fps`` / ``miniworld_fps`` — the peers, in this process, headless, one env, one core,
   RGB + depth buffer, random actions, resets included; or ``value`` None with
   ``status: "not available: <reason>"`` (not installed, cannot render headless, ...).
 * ``peers`` — ``{peer: frames/s or "not available: ..."}``; ``ratio_vs_fastest_peer`` —
   ``env_fps`` / the fastest peer whose frames passed the output check (finite, expected shape,
   depth not constant); ``cpu_ratio`` the same on CPU time; ``meets_target`` needs both >= 5.
+
+Every measured row also holds ``load_avg_1m``, the machine's 1-minute load average just before it
+(the machine is shared: compare the wall-clock rates with it in mind).
 
 Like for like: every env is driven by the same loop (pre-drawn random actions; step; read RGB
 and depth; reset when the episode ends), warmed up, then timed with :func:`navlit.results.timer`
@@ -327,6 +332,46 @@ def train_steps_per_s(quick: bool = False, workers: int | None = None) -> dict:
             "target": TARGET_TRAIN_STEPS, "meets_target": steps_ok(med, TARGET_TRAIN_STEPS)}
 
 
+def a3c_steps_per_s(quick: bool = False) -> dict:
+    """``a3c_steps_per_s`` row: env-steps/s of the asynchronous trainer :func:`navlit.nav.a3c.train`
+    (the thesis' A3C: one process per core, Hogwild updates of a shared model) on the same envs,
+    episodes and cores as ``train_steps_per_s``, so that the two trainers compare like for like.
+    ``value`` is :func:`navlit.nav.a3c.throughput` (the sum of the workers' rates after their
+    warm-up episode); ``cpu_rate`` all the run's env-steps per CPU second of this process and its
+    workers."""
+    s = _sizes(quick)
+    import dataclasses
+    import resource
+
+    from ..nav import a2c, a3c, env as nav_env, mazes
+
+    n, k, reps = s["train_envs"], s["train_updates"], 3
+    cfg = a2c.A2CConfig(seed=0)
+    T = cfg.rollout * k
+    env_cfg = nav_env.NavConfig(episode_steps=T)
+    maze_set = mazes.generate_maze_set(n=n * 4, size=9, seed=0)
+
+    def make_env(rank):
+        return nav_env.VecNavMazeEnv(maze_set[rank * n:(rank + 1) * n], n_envs=n, config=env_cfg, seed=rank)
+
+    def cpu_now():
+        return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                       resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+    with _cores(None) as cores:
+        cfg = dataclasses.replace(cfg, total_steps=(1 + reps) * cores * n * T)
+        c0 = cpu_now()
+        hist = a3c.train(cfg, make_env, workers=cores, progress=False).history
+        cpu_s = cpu_now() - c0
+    value = a3c.throughput(hist, skip=1)
+    rates = np.array([r["worker_steps_per_s"] for r in hist])
+    return {"metric": "a3c_steps_per_s", "value": value, "unit": "env-steps/s", "repeats": len(hist),
+            "worker_rates_min": float(rates.min()), "worker_rates_max": float(rates.max()),
+            "cpu_rate": hist[-1]["env_steps"] / cpu_s if cpu_s > 0 else None,
+            "setup": f"a3c.train, {cores} worker process(es) x {n} envs, episodes of {k} updates x "
+                     f"{cfg.rollout} steps, {cores} cores"}
+
+
 def steps_ok(value: float | None, target: float) -> bool | None:
     return None if value is None else bool(value >= target)
 
@@ -440,12 +485,16 @@ PEERS = {"vizdoom": vizdoom_fps, "miniworld": miniworld_fps}
 
 # ---------------------------------------------------------------------------------------- run
 def _measure(metric: str, fn, quick: bool, unit: str) -> dict:
+    """One row, with the 1-minute load average of the machine just before it was measured
+    (``load_avg_1m``: the other work that slows the wall-clock rates down, not the CPU-time ones)."""
+    load = round(os.getloadavg()[0], 2)
     try:
-        return fn(quick)
+        row = fn(quick)
     except _Unavailable as exc:
         row = _missing_row(metric, str(exc), unit=unit)
         row["reason"] = exc.reason
-        return row
+    row.setdefault("load_avg_1m", load)
+    return row
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -455,6 +504,7 @@ def run(quick: bool = False) -> list[dict]:
     if len(os.sched_getaffinity(0)) > 1 and not quick:
         rows.append(_measure("train_steps_per_s_1_worker", lambda q: train_steps_per_s(q, workers=1), quick,
                              "env-steps/s"))
+        rows.append(_measure("a3c_steps_per_s", a3c_steps_per_s, quick, "env-steps/s"))
     peers = {}
     for name, fn in PEERS.items():
         row = _measure(f"{name}_fps", fn, quick, "frames/s")

@@ -10,8 +10,11 @@ only draws or formats lives here:
   :func:`plot_learning_curves` (Fig A.1);
 * :func:`layer_rows` (Fig 5.2 as a table, read from the model object), :func:`stage_rows`
   (§5.4.1), :func:`metric_rows` (§5.4.2 summaries as ``mean ± std``), :class:`Table`;
-* :func:`planning_paths`, :func:`plot_planning_paths`, :func:`planning_path_rows` (Fig 5.6) —
-  the trips of an agent on the Square / Wrench / Goal maps with their route choices;
+* :func:`planning_paths`, :func:`plot_planning_paths`, :func:`planning_path_rows`,
+  :func:`planning_paths_sentence` (Fig 5.6) — the trips of an agent on the Square / Wrench / Goal
+  maps with their route choices;
+* :func:`bench_rows`, :func:`bench_sentence` — ``bench.json`` (``python -m navlit.bench nav``)
+  as a table and in words, with the CPU-time rates and the load beside the wall-clock ones;
 * :func:`exploitation_verdict` — the chapter's question as a computed answer: does an agent
   exploit a map (Latency 1:>1 above 1, Distance-inefficiency near the oracle's)?
 
@@ -36,7 +39,8 @@ __all__ = ["METRIC_LABELS", "AGENT_STYLE", "record_episode", "top_view", "show_t
            "RESULT_FILES", "THESIS_STEPS", "load_results", "stage_label", "condition_label",
            "find_checkpoint", "placeholder", "central_share", "status_sentence", "stage_sentences",
            "planning_sentence", "run_rows", "stage_panels", "unseen_curves", "planning_rows",
-           "ROUTE_STYLE", "planning_paths", "plot_planning_paths", "planning_path_rows"]
+           "ROUTE_STYLE", "planning_paths", "plot_planning_paths", "planning_path_rows",
+           "planning_paths_sentence", "bench_rows", "bench_sentence"]
 
 #: Axis / column labels of the §5.4.2 metrics (and the §5.5.1 choice rate).
 METRIC_LABELS = {"reward": "reward", "goal_hits": "goal hits", "latency_1_gt_1": "Latency 1:>1",
@@ -762,6 +766,9 @@ def planning_sentence(planning: dict) -> str:
     wf = ", ".join(f"{_pct(wall[pm])} on the {pm} map" for pm in planning["maps"] if pm in wall)
     wf = (f" The left-hand wall follower, which has no map and always turns the same way at a "
           f"junction, scores {wf}.") if wf else ""
+    orc = {r.get("planning_map"): r for r in planning["rows"] if r["agent"] == "oracle"}
+    oc = ", ".join(f"{_pct(orc[pm])} on the {pm} map" for pm in planning["maps"] if pm in orc)
+    wf += f" The BFS oracle, which plans on the true map, scores {oc}." if oc else ""
     if not trained:
         return ("No trained stage-5 agent has been evaluated on the planning maps yet; the table "
                 "shows the thesis' numbers and the scripted agents only." + wf)
@@ -1056,3 +1063,133 @@ def planning_path_rows(paths: dict) -> list[dict]:
                          "shortest": p["shortest"],
                          "shortest %": 100.0 * p["shortest"] / p["decided"] if p["decided"] else None})
     return rows
+
+
+def planning_paths_sentence(paths: dict, who: str, planning: dict | None = None) -> str:
+    """Fig 5.6 in words: per agent, how many of the decided trips after the first goal hit took
+    the shortest route on each map (the figure's episodes), and — where ``planning`` (the
+    ``planning.json`` data) holds the trained run — its rate over all that file's episodes, as
+    the thesis' caption sets one episode beside the 100-episode rate. ``who`` names the trained
+    model shown."""
+    if not paths:
+        raise ValueError("paths is empty")
+    any_p = next(iter(next(iter(paths.values())).values()))
+    n_ep = any_p["episodes"]
+    eps = "this episode" if n_ep == 1 else f"these {n_ep} episodes"
+    head = (f"In {eps} of {any_p['steps']} steps per map (NavA3C+D1D2L: {who}), the trips after the "
+            "first goal hit took the shortest route")
+    agents = list(dict.fromkeys(a for by_agent in paths.values() for a in by_agent))
+    parts = []
+    for name in agents:
+        counts = []
+        for pm, by_agent in paths.items():
+            p = by_agent.get(name)
+            if p is None:
+                continue
+            pct = f", {100 * p['shortest'] / p['decided']:.0f} %" if p["decided"] else ""
+            counts.append(f"{p['shortest']} of {p['decided']} on the {pm} map{pct}")
+        parts.append(f"{_style(name)['label'].split(' (')[0]}: " + "; ".join(counts))
+    text = head + " (decided trips) — " + ". ".join(parts) + "."
+    trained = [r for r in (planning or {}).get("rows", []) if r.get("kind") == "trained"]
+    if trained:
+        n = max(r["n_train_maps"] or 0 for r in trained)
+        rates = [f"{_pct(r)} on the {r['planning_map']} map" for pm in paths for r in trained
+                 if r.get("planning_map") == pm and r["n_train_maps"] == n]
+        if rates:
+            text += (f" Over the {planning.get('episodes')} episodes per map of `planning.json`, the agent "
+                     f"trained on {n} maps chose the shortest route " + ", ".join(rates) + " (table above).")
+    return text
+
+
+# ------------------------------------------------------------------------------ the speed of the world and the trainers
+_BENCH_LABELS = {"env_fps": "one env (NavMazeEnv)", "vec_env_fps": "vectorised env (VecNavMazeEnv)",
+                 "train_steps_per_s": "A2C training, all cores", "train_steps_per_s_1_worker": "A2C training, 1 worker",
+                 "a3c_steps_per_s": "A3C training, all cores", "vizdoom_fps": "ViZDoom (peer)",
+                 "miniworld_fps": "MiniWorld (peer)"}
+
+
+def bench_rows(bench: dict) -> list[dict]:
+    """The measured rows of ``bench.json`` (``python -m navlit.bench nav --save``) as a table: the
+    wall-clock rate (median), its CPU-time rate, the load average it ran under and the setup, or
+    why a row could not be measured."""
+    rows = []
+    for r in bench["rows"]:
+        if r["metric"] not in _BENCH_LABELS:
+            continue
+        v, c = r.get("value"), r.get("cpu_rate")
+        rows.append({"what": _BENCH_LABELS[r["metric"]], "key": r["metric"],
+                     "wall-clock rate": "–" if v is None else f"{v:,.0f}",
+                     "per CPU second": "–" if c is None else f"{c:,.0f}", "unit": r["unit"],
+                     "load (1 min)": r.get("load_avg_1m"),
+                     "setup": r.get("setup") or r.get("status", "")})
+    return rows
+
+
+def _target(ok) -> str:
+    return {True: "meets", False: "misses", None: "cannot be checked against"}[ok]
+
+
+def bench_sentence(bench: dict, prov: dict) -> str:
+    """``bench.json`` in words: where and under which load it was measured, the env's frames/s
+    against its 20,000 target and the peers (5× the fastest), the training env-steps/s against
+    the 1,000 target, and A2C against A3C (which trainer is faster here, and which the book uses)."""
+    r = {row["metric"]: row for row in bench["rows"]}
+    mach = prov.get("machine", {})
+    loads = [row.get("load_avg_1m") for row in bench["rows"] if row.get("load_avg_1m") is not None]
+    load = (f"{min(loads):.1f}–{max(loads):.1f}" if loads and min(loads) != max(loads)
+            else f"{loads[0]:.1f}" if loads else str(mach.get("load_avg_1m", "?")))
+
+    def rate(key, unit=""):
+        row = r.get(key) or {}
+        if row.get("value") is None:
+            return row.get("status", "not measured")
+        c = row.get("cpu_rate")
+        return (f"{row['value']:,.0f}{unit} wall clock" + (f" ({c:,.0f} per CPU second)" if c else ""))
+
+    parts = [f"Measured on {prov.get('date', '?')[:10]} on {mach.get('cores', '?')} cores ({mach.get('cpu', '?')}) "
+             f"at a load average of {load} — other sessions' jobs share the cores, so the wall-clock rates are "
+             "lower than on an idle machine and the per-CPU-second rates are the steadier numbers."]
+    env = r.get("env_fps", {})
+    t_env = env.get("target", 20_000)
+    cpu_ok = None if env.get("cpu_rate") is None else env["cpu_rate"] >= t_env
+    parts.append(f"One environment renders 84×84 RGB and depth and steps at {rate('env_fps', ' frames/s')}: it "
+                 f"{_target(env.get('meets_target'))} the {t_env:,} frames/s target on the wall clock and "
+                 f"{_target(cpu_ok)} it per CPU second. The vectorised env does {rate('vec_env_fps')} env-steps/s "
+                 "on one core.")
+    peers = []
+    for key, name in (("vizdoom_fps", "ViZDoom"), ("miniworld_fps", "MiniWorld")):
+        row = r.get(key)
+        if row is None:
+            continue
+        if row.get("value") is None:
+            peers.append(f"{name} is {row.get('status', 'not available')}")
+        else:
+            peers.append(f"{name} runs at {rate(key, ' frames/s')}")
+    if peers:
+        parts.append("Peers in the same process, headless, one core: " + "; ".join(peers) + ".")
+    ratio = r.get("ratio_vs_fastest_peer", {})
+    if ratio.get("value") is not None:
+        cr = ratio.get("cpu_ratio")
+        parts.append(f"navlit is {ratio['value']:.1f}× the fastest peer ({ratio['peer']}) on the wall clock"
+                     + (f" and {cr:.1f}× per CPU second" if cr else "") + f": it {_target(ratio.get('meets_target'))}"
+                     f" the {ratio.get('target', 5):.0f}× target.")
+    elif ratio:
+        parts.append(f"The ratio to the peers is {ratio.get('status', 'not available')}.")
+    tr = r.get("train_steps_per_s", {})
+    t_tr = tr.get("target", 1_000)
+    tr_cpu_ok = None if tr.get("cpu_rate") is None else tr["cpu_rate"] * (mach.get("cores") or 1) >= t_tr
+    parts.append(f"End-to-end A2C training (rollout with rendering, network, losses, Adam) runs at "
+                 f"{rate('train_steps_per_s')} env-steps/s: it {_target(tr.get('meets_target'))} the {t_tr:,} "
+                 f"target on the wall clock; per CPU second times the {mach.get('cores', '?')} cores (the rate on "
+                 f"idle cores) it {_target(tr_cpu_ok)} it.")
+    a3 = r.get("a3c_steps_per_s", {})
+    if a3.get("value") is not None and tr.get("value") is not None:
+        faster = "A2C" if tr["value"] >= a3["value"] else "A3C"
+        k = max(tr["value"], a3["value"]) / min(tr["value"], a3["value"])
+        cpu_a2, cpu_a3 = tr.get("cpu_rate"), a3.get("cpu_rate")
+        cpu = (f" (per CPU second {cpu_a2:,.0f} against {cpu_a3:,.0f})" if cpu_a2 and cpu_a3 else "")
+        parts.append(f"The asynchronous A3C trainer does {rate('a3c_steps_per_s')} env-steps/s on the same envs and "
+                     f"cores, so {faster} is {k:.1f}× faster here{cpu}; the book trains with A2C, which "
+                     + ("is also" if faster == "A2C" else "is not faster but is") + " the trainer that resumes "
+                     "a killed run bit for bit.")
+    return " ".join(parts)
