@@ -5,7 +5,8 @@ Data to map (:mod:`.worlds`, :mod:`.simulate`, :mod:`.problems`) → exact ray t
 models as pattern factors, eq (2.27)–(2.35), and the energy (2.15) (:mod:`.factors`) →
 inference: the inverse-model baseline (:mod:`.inverse`, eq 2.8), Metropolis–Hastings (:mod:`.mh`,
 Alg 1), belief propagation (:mod:`.bp`, eq 2.19–2.23) and dual decomposition (:mod:`.dd`, Alg 2;
-with the ICM primal heuristic of :mod:`.local`; :mod:`.lp` solves its LP, and small MAPs, exactly) →
+with the ICM primal heuristic of :mod:`.local`; :mod:`.lp` solves its LP, and small MAPs, exactly),
+and §2.8's TRW-S with its dual bound (:mod:`.trws`) →
 scores (:mod:`.metrics`) and figures (:mod:`.plots`). :mod:`.suite` runs any of them by name.
 
 >>> from navlit import mapping
@@ -30,6 +31,7 @@ from .problems import MappingProblem, make_problem
 from .raycast import cast_rays, trace_rays
 from .result import MapResult
 from .simulate import Laser, Wander, simulate_wander
+from . import trws  # the module (its function: ``mapping.trws.trws``)
 from .worlds import GridSpec, coarsen, grid_for_log, procedural_cave, with_boundary
 
 __all__ = [
