@@ -291,15 +291,23 @@ def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
     text = plots.bench_sentence(_bench(peer=4_000.0), prov)
     assert "at a load average of 3.0–5.0" in text and "on 2 cores (AMD EPYC)" in text
     assert "30,000 frames/s wall clock (40,000 per CPU second): it meets the 20,000 frames/s target" in text
-    assert "navlit is 7.5× the fastest peer (vizdoom) on the wall clock and 10.0× per CPU second: it meets" in text
+    assert ("navlit is 7.5× the fastest peer (vizdoom) on the wall clock and 10.0× per CPU second: it meets the 5× "
+            "target on the wall clock and meets it per CPU second.") in text
+    assert "ViZDoom runs as two processes" in text
     # 600 env-steps per CPU second x 2 cores = 1,200 >= 1,000
     assert "it meets the 1,000 target on the wall clock; per CPU second times the 2 cores" in text
-    assert "A2C is 2.0× faster here (per CPU second 600 against 400)" in text and "is also the trainer" in text
+    assert "A2C is 2.0× faster here on the wall clock, and 600 against 400 env-steps per CPU second" in text
+    assert "is also the trainer" in text
     slow = plots.bench_sentence(_bench(a2c=500.0, a3c=800.0), prov)
     assert "ViZDoom is not available: vizdoom is not installed" in slow
     assert "The ratio to the peers is not available: no peer measured." in slow
     assert "it misses the 1,000 target" in slow and "A3C is 1.6× faster here" in slow
+    assert "ViZDoom runs as two processes" not in slow
     assert "is not faster but is the trainer that resumes" in slow
+    close = _bench(a2c=1_000.0, a3c=950.0)
+    close["rows"][2]["spread_pct"] = 20.0
+    assert "the two are about as fast here: 1.05× apart on the wall clock, within the 20 % spread" in \
+        plots.bench_sentence(close, prov)
     rows = plots.bench_rows(_bench())
     assert [r["key"] for r in rows] == ["env_fps", "vec_env_fps", "train_steps_per_s", "a3c_steps_per_s",
                                         "vizdoom_fps"]

@@ -1154,7 +1154,7 @@ def bench_sentence(bench: dict, prov: dict) -> str:
     cpu_ok = None if env.get("cpu_rate") is None else env["cpu_rate"] >= t_env
     parts.append(f"One environment renders 84×84 RGB and depth and steps at {rate('env_fps', ' frames/s')}: it "
                  f"{_target(env.get('meets_target'))} the {t_env:,} frames/s target on the wall clock and "
-                 f"{_target(cpu_ok)} it per CPU second. The vectorised env does {rate('vec_env_fps')} env-steps/s "
+                 f"{_target(cpu_ok)} it per CPU second. The vectorised env does {rate('vec_env_fps', ' env-steps/s')} "
                  "on one core.")
     peers = []
     for key, name in (("vizdoom_fps", "ViZDoom"), ("miniworld_fps", "MiniWorld")):
@@ -1166,20 +1166,24 @@ def bench_sentence(bench: dict, prov: dict) -> str:
         else:
             peers.append(f"{name} runs at {rate(key, ' frames/s')}")
     if peers:
-        parts.append("Peers in the same process, headless, one core: " + "; ".join(peers) + ".")
+        parts.append("Peers in the same process, headless, one core: " + "; ".join(peers) + "."
+                     + (" ViZDoom runs as two processes, its engine and this client, and its per-CPU-second "
+                        "rate counts both." if (r.get("vizdoom_fps") or {}).get("value") else ""))
     ratio = r.get("ratio_vs_fastest_peer", {})
     if ratio.get("value") is not None:
         cr = ratio.get("cpu_ratio")
+        tgt = ratio.get("target", 5)
         parts.append(f"navlit is {ratio['value']:.1f}× the fastest peer ({ratio['peer']}) on the wall clock"
-                     + (f" and {cr:.1f}× per CPU second" if cr else "") + f": it {_target(ratio.get('meets_target'))}"
-                     f" the {ratio.get('target', 5):.0f}× target.")
+                     + (f" and {cr:.1f}× per CPU second" if cr else "") + f": it {_target(ratio['value'] >= tgt)}"
+                     f" the {tgt:.0f}× target on the wall clock"
+                     + (f" and {_target(cr >= tgt)} it per CPU second." if cr else "."))
     elif ratio:
         parts.append(f"The ratio to the peers is {ratio.get('status', 'not available')}.")
     tr = r.get("train_steps_per_s", {})
     t_tr = tr.get("target", 1_000)
     tr_cpu_ok = None if tr.get("cpu_rate") is None else tr["cpu_rate"] * (mach.get("cores") or 1) >= t_tr
     parts.append(f"End-to-end A2C training (rollout with rendering, network, losses, Adam) runs at "
-                 f"{rate('train_steps_per_s')} env-steps/s: it {_target(tr.get('meets_target'))} the {t_tr:,} "
+                 f"{rate('train_steps_per_s', ' env-steps/s')}: it {_target(tr.get('meets_target'))} the {t_tr:,} "
                  f"target on the wall clock; per CPU second times the {mach.get('cores', '?')} cores (the rate on "
                  f"idle cores) it {_target(tr_cpu_ok)} it.")
     a3 = r.get("a3c_steps_per_s", {})
@@ -1187,9 +1191,16 @@ def bench_sentence(bench: dict, prov: dict) -> str:
         faster = "A2C" if tr["value"] >= a3["value"] else "A3C"
         k = max(tr["value"], a3["value"]) / min(tr["value"], a3["value"])
         cpu_a2, cpu_a3 = tr.get("cpu_rate"), a3.get("cpu_rate")
-        cpu = (f" (per CPU second {cpu_a2:,.0f} against {cpu_a3:,.0f})" if cpu_a2 and cpu_a3 else "")
-        parts.append(f"The asynchronous A3C trainer does {rate('a3c_steps_per_s')} env-steps/s on the same envs and "
-                     f"cores, so {faster} is {k:.1f}× faster here{cpu}; the book trains with A2C, which "
-                     + ("is also" if faster == "A2C" else "is not faster but is") + " the trainer that resumes "
-                     "a killed run bit for bit.")
+        cpu = (f", and {cpu_a2:,.0f} against {cpu_a3:,.0f} env-steps per CPU second" if cpu_a2 and cpu_a3 else "")
+        spread = float(tr.get("spread_pct") or 0.0) / 100.0
+        if k - 1.0 <= spread:  # the difference is inside the spread of A2C's own timings
+            verdict = (f"the two are about as fast here: {k:.2f}× apart on the wall clock, within the "
+                       f"{100 * spread:.0f} % spread of A2C's timings{cpu}; the book trains with A2C, which is "
+                       "the trainer that resumes a killed run bit for bit.")
+        else:
+            verdict = (f"{faster} is {k:.1f}× faster here on the wall clock{cpu}; the book trains with A2C, which "
+                       + ("is also" if faster == "A2C" else "is not faster but is") + " the trainer that resumes "
+                       "a killed run bit for bit.")
+        parts.append(f"The asynchronous A3C trainer does {rate('a3c_steps_per_s', ' env-steps/s')} on the same envs and "
+                     "cores, so " + verdict)
     return " ".join(parts)
