@@ -358,6 +358,12 @@ def _m_loc_init(files):
 
 
 # --- Chapter 5 --------------------------------------------------------------------------------
+def _steps(row) -> str:
+    """", N env steps" of a trained row (the thesis trained up to 1e8), or nothing."""
+    n = row.get("env_steps")
+    return f", {n:,} env steps" if n else ""
+
+
 def _exploit_text(v, who):
     return (f"{who}: Latency 1:>1 {v['latency']:.2f} (wall follower {v['latency_wall']:.2f}, "
             f"{v['latency_margin']:+.1f} s.e.), Distance-inefficiency {v['ineff']:.2f} "
@@ -386,8 +392,8 @@ def _m_same_map(files):
     parts = [f"{n}/{len(found)} stage-3/4 runs exploit the map"]
     if decided:
         stage, r, v = max(decided, key=lambda f: (bool(f[2]["exploits"]), f[2]["latency_margin"] or -math.inf))
-        parts.append("best: " + _exploit_text(v, f"stage {stage} ({r.get('run')})"))
-    undecided = [f"stage {s} ({r.get('run')}, {_mean(r, 'goal_hits'):.1f} goal hits per episode)"
+        parts.append("best: " + _exploit_text(v, f"stage {stage} ({r.get('run')}{_steps(r)})"))
+    undecided = [f"stage {s} ({r.get('run')}{_steps(r)}, {_mean(r, 'goal_hits'):.1f} goal hits per episode)"
                  for s, r, v in found if not v["decided"]]
     if undecided:
         parts.append("too few goal hits to define the tests: " + ", ".join(undecided))
@@ -455,7 +461,7 @@ def _m_drl_no_map(files):
     v = _exploits(agent, *_refs(rows))
     if not v["decided"]:
         raise NotMeasured("fewer than two episodes with two goal hits")
-    who = f"NavA3C+D1D2L on {agent.get('n_train_maps')} maps ({agent.get('run')})"
+    who = f"NavA3C+D1D2L on {agent.get('n_train_maps')} maps ({agent.get('run')}{_steps(agent)})"
     return v["latency"], _exploit_text(v, who), NOT_REPRODUCED if v["exploits"] else REPRODUCED
 
 
@@ -657,8 +663,9 @@ def claims_table(results=None, claims=CLAIMS) -> list[dict]:
 
 
 def verdict_summary(rows) -> str:
-    """A paragraph counting the verdicts of ``rows`` (from :func:`claims_table`) and naming the
-    claims not reproduced, the partial ones and the targets missed."""
+    """A paragraph counting the verdicts of ``rows`` (from :func:`claims_table`), naming the
+    claims not reproduced and the partial ones, giving Chapter 7's own rows with their numbers,
+    and the targets met and missed."""
     rows = list(rows)
     if not rows:
         return "No claims were checked."
@@ -677,6 +684,10 @@ def verdict_summary(rows) -> str:
         parts.append(f"Not reproduced — {names(NOT_REPRODUCED)}.")
     if count[PARTLY]:
         parts.append(f"Partly — {names(PARTLY)}.")
+    ch7 = [r for r in thesis if r["chapter"] == 7]
+    if ch7:
+        parts.append("Chapter 7 itself: " + "; ".join(f"{r['claim']} — {r['verdict']} ({r['navlit']})"
+                                                      for r in ch7) + ".")
     if targets:
         parts.append(f"The hybrid meets {count[MET]} of its {len(targets)} targets"
                      + (f"; missed: {names(NOT_MET, targets)}" if count[NOT_MET] else "") + ".")
