@@ -146,7 +146,7 @@ def seed_phrase(result: dict, level: float = 0.9) -> str:
 def task_sentence(task: str, results: dict, thesis: dict, level: float = 0.9) -> str:
     """A Markdown sentence on one task's committed runs (first seed of each method): final and
     best success, the first epoch at ``level``, distance, reward computations, and the thesis'
-    number ``thesis[(task, method)]``.
+    number ``thesis[(task, method)]`` (a string, or an entry of :data:`THESIS_LOGS`).
 
     Used in the book's Chapter 6 Fetch page (FetchPickAndPlace, FetchSlide, HandReach).
     """
@@ -161,11 +161,212 @@ def task_sentence(task: str, results: dict, thesis: dict, level: float = 0.9) ->
                      f"{last['success_rate']:.2f} (best {best['success_rate']:.2f} at epoch "
                      f"{best['epoch']}{at}), {1000 * last['distance']:.0f} mm from the goal, "
                      f"{last['reward_computations']:,} reward computations "
-                     f"(thesis, 50 epochs: {thesis.get((task, m), 'n/a')})")
+                     f"(thesis, 50 epochs: {_thesis_text(thesis.get((task, m)))})")
     return f"**{task}** — " + "; ".join(parts) + "."
 
 
 __all__ += ["METHOD_NAMES", "seed_phrase", "task_sentence"]
+
+
+# ------------------------------------------------------------------ against the thesis' scale
+#: the thesis' training logs (6 workers, 1 cm threshold, 50 epochs) per (task, method):
+#: ``first_0p9`` the first epoch at 0.9 test success (None: the log stays below 0.9; absent: not
+#: known), ``final`` the success at epoch 50 and ``best`` the highest success (None: not known),
+#: ``text`` how the book quotes it
+THESIS_LOGS = {
+    ("FetchReach", "ours"): {"first_0p9": 6, "final": None, "best": None, "text": "0.9 at epoch 6"},
+    ("FetchReach", "her"): {"first_0p9": 7, "final": None, "best": None, "text": "0.9 at epoch 7"},
+    ("FetchPush", "ours"): {"first_0p9": 25, "final": 0.99, "best": None, "text": "0.9 at 25, final 0.99"},
+    ("FetchPush", "her"): {"first_0p9": 14, "final": 0.975, "best": None, "text": "0.9 at 14, final 0.975"},
+    ("FetchPickAndPlace", "ours"): {"first_0p9": 29, "final": None, "best": None, "text": "0.9 at epoch 29"},
+    ("FetchPickAndPlace", "her"): {"first_0p9": None, "final": None, "best": 0.80, "text": "max 0.80"},
+    ("FetchSlide", "ours"): {"first_0p9": None, "final": None, "best": 0.18, "text": "max <= 0.18"},
+    ("FetchSlide", "her"): {"first_0p9": None, "final": None, "best": 0.18, "text": "max <= 0.18"},
+    ("HandReach", "ours"): {"final": 0.45, "best": None, "text": "0.45"},
+    ("HandReach", "her"): {"final": 0.77, "best": None, "text": "0.77"},
+}
+#: the thesis' scale of each run (§6.5.2: 50 epochs; issue 18: 3 seeds)
+THESIS_EPOCHS, THESIS_SEEDS = 50, 3
+#: the per-epoch reward counters every epoch record of a results file must hold (the x-axis)
+REWARD_COUNTERS = ("reward_computations", "rollout_rewards", "relabel_rewards")
+
+
+def _thesis_text(entry) -> str:
+    if entry is None:
+        return "n/a"
+    return entry["text"] if isinstance(entry, dict) else str(entry)
+
+
+def reward_count_coverage(result: dict) -> tuple[int, int]:
+    """``(epochs with every counter of REWARD_COUNTERS, epochs)`` over all seeds of a results file."""
+    hists = [h for r in result["runs"] for h in r["history"]]
+    return sum(all(k in h for k in REWARD_COUNTERS) for h in hists), len(hists)
+
+
+def is_thesis_scale(result: dict, epochs: int = THESIS_EPOCHS, seeds: int = THESIS_SEEDS) -> bool:
+    """Whether a results file holds at least ``seeds`` seeds, each with ``epochs`` epochs done."""
+    done = [r["epochs_done"] for r in result["runs"]]
+    return len(done) >= seeds and min(done) >= epochs
+
+
+def scale_rows(results_by_task: dict, epochs: int = THESIS_EPOCHS, seeds: int = THESIS_SEEDS) -> list[dict]:
+    """One row per results file ``{task: {method: result}}``: seeds and epochs done against the
+    thesis' ``seeds`` × ``epochs``, whether it falls short of that ("partial") or stopped before
+    its own planned epochs ("unfinished"), and whether every epoch record holds the reward counters
+    (:data:`REWARD_COUNTERS`; a file without them is reported, nothing is filled in).
+
+    Used in the book's Chapter 6 Fetch page (the list of partial runs, issue 18).
+    """
+    rows = []
+    for task, results in results_by_task.items():
+        for m, res in results.items():
+            have, n = reward_count_coverage(res)
+            rows.append({"task": task, "method": m, "seeds": ", ".join(str(r["seed"]) for r in res["runs"]),
+                         "epochs done": ", ".join(str(r["epochs_done"]) for r in res["runs"]),
+                         "thesis scale": f"{seeds} × {epochs}",
+                         "partial": "no" if is_thesis_scale(res, epochs, seeds) else "yes",
+                         "unfinished": "yes" if res.get("partial") else "no",
+                         "reward counts per epoch": (f"all {n} epochs" if have == n
+                                                     else f"missing in {n - have} of {n} epochs")})
+    return rows
+
+
+def partial_sentence(results_by_task: dict, epochs: int = THESIS_EPOCHS, seeds: int = THESIS_SEEDS) -> str:
+    """A Markdown sentence listing the results files below the thesis' scale, with their seeds
+    and epochs (or saying that none is).
+
+    Used in the book's Chapter 6 Fetch page.
+    """
+    short, full = [], 0
+    for task, results in results_by_task.items():
+        for m, res in results.items():
+            if is_thesis_scale(res, epochs, seeds):
+                full += 1
+                continue
+            runs = res["runs"]
+            ep = sorted({r["epochs_done"] for r in runs})
+            ep_txt = f"{ep[0]}" if len(ep) == 1 else f"{ep[0]}–{ep[-1]}"
+            short.append(f"{task} {METHOD_NAMES.get(m, m)} ({len(runs)} seed{'s' if len(runs) > 1 else ''}, "
+                         f"{ep_txt} epochs)")
+    if not short:
+        return f"Every run shown has the thesis' scale ({seeds} seeds × {epochs} epochs)."
+    return (f"{len(short)} of {len(short) + full} results files are below the thesis' scale of {seeds} seeds × "
+            f"{epochs} epochs: " + ", ".join(short) + ".")
+
+
+def seed_rows(results_by_task: dict, thesis: dict | None = None, level: float = 0.9) -> list[dict]:
+    """Per task, method and seed: epochs done of planned, the first epoch at ``level`` test
+    success ("never": not within the epochs done) and the final success; after the seeds of each
+    (task, method) a "mean" row: the mean first epoch over the seeds that reached ``level`` (and
+    how many did), the mean success at the last epoch every seed reached, and the thesis'
+    first epoch and final success from ``thesis`` (default :data:`THESIS_LOGS`).
+
+    Used in the book's Chapter 6 Fetch page (the table of Fig 6.2–6.3).
+    """
+    thesis = THESIS_LOGS if thesis is None else thesis
+    key = f"first ≥ {level:g}"
+    rows = []
+    for task, results in results_by_task.items():
+        for m, res in results.items():
+            runs = [r for r in res["runs"] if r["history"]]
+            firsts = []
+            for r in runs:
+                hit = first_epoch_reaching(r["history"], level)
+                firsts.append(hit["epoch"] if hit else None)
+                rows.append({"task": task, "method": m, "seed": str(r["seed"]),
+                             "epochs": f"{r['epochs_done']}/{r['epochs_planned']}",
+                             key: hit["epoch"] if hit else "never",
+                             "final success": r["history"][-1]["success_rate"],
+                             f"thesis {key}": "", "thesis final": ""})
+            if not runs:
+                continue
+            common = min(len(r["history"]) for r in runs)
+            reached = [f for f in firsts if f is not None]
+            th = thesis.get((task, m))
+            th_first = th.get("first_0p9", "n/a") if isinstance(th, dict) else _thesis_text(th)
+            th = th if isinstance(th, dict) else {}
+            rows.append({"task": task, "method": m, "seed": f"mean of {len(runs)}",
+                         "epochs": f"at {common}",
+                         key: (f"{np.mean(reached):.1f} ({len(reached)} of {len(runs)})" if reached else "never"),
+                         "final success": float(np.mean([r["history"][common - 1]["success_rate"] for r in runs])),
+                         f"thesis {key}": "never" if th_first is None else th_first,
+                         "thesis final": (th.get("final") if th.get("final") is not None else
+                                          f"max {th['best']:g}" if th.get("best") is not None else "n/a")})
+    return rows
+
+
+__all__ += ["THESIS_LOGS", "THESIS_EPOCHS", "THESIS_SEEDS", "REWARD_COUNTERS", "reward_count_coverage",
+            "is_thesis_scale", "scale_rows", "partial_sentence", "seed_rows"]
+
+
+# ------------------------------------------------------------------------------------- scaling
+def scaling_rows(scaling: dict) -> list[dict]:
+    """The table of ``scaling.json`` (:func:`navlit.gcrl.protocols.scaling`): per task and
+    process count, the sizes, the cycles timed, wall and CPU seconds, CPU seconds per process
+    and per cycle, and the machine's load when the setting started.
+
+    Used in the book's Chapter 6 Fetch page (the scaling note).
+    """
+    rows = []
+    for r in scaling["rows"]:
+        cycles = r["n_epochs"] * r["n_cycles"]
+        rows.append({"task": r["task"], "processes": r["processes"],
+                     "envs × batch per process": f"{r['n_envs_per_process']} × {r['batch_per_process']}",
+                     "cycles timed": f"{r['n_epochs']} × {r['n_cycles']} (epoch: {r['full_epoch_cycles']})",
+                     "wall (s)": r["wall_s"], "CPU (s)": r["cpu_s"],
+                     "CPU per process (s)": ", ".join(f"{c:.0f}" for c in r["cpu_s_per_process"]),
+                     "CPU per cycle (s)": r["cpu_s"] / cycles, "load before": r["load_avg_1m_before"]})
+    return rows
+
+
+def scaling_summary(scaling: dict, task: str) -> dict:
+    """For ``task`` in ``scaling.json``, from the shortest runs timed with both 1 and 2
+    processes: ``cpu_ratio`` (CPU seconds with 2 processes over 1: the cost of splitting the
+    work), ``speedup`` (wall seconds with 1 process over 2), CPU and wall seconds per cycle with 1
+    and 2 processes. With 2 processes timed at two or more epoch lengths, a straight line through
+    CPU seconds against cycles gives ``cycle_cpu_s`` (per cycle) and ``fixed_cpu_s`` (per epoch:
+    test rollouts, checkpoint, set-up), and ``epoch_cpu_s`` is the CPU time of a whole epoch of
+    ``full_epoch_cycles`` cycles (``epoch_cpu_from`` = "fit"); with one length, that run's CPU
+    per cycle times ``full_epoch_cycles`` (its fixed cost counted in every cycle: an upper bound,
+    ``epoch_cpu_from`` = "upper bound").
+
+    Used in the book's Chapter 6 Fetch page (the scaling note).
+    """
+    rows = [r for r in scaling["rows"] if r["task"] == task]
+    cyc = lambda r: r["n_epochs"] * r["n_cycles"]  # noqa: E731
+    both = sorted({cyc(r) for r in rows if r["processes"] == 1} & {cyc(r) for r in rows if r["processes"] == 2})
+    if not both:
+        raise ValueError(f"scaling.json holds no 1- and 2-process rows of {task!r} of the same length")
+    one, two = (next(r for r in rows if r["processes"] == p and cyc(r) == both[0]) for p in (1, 2))
+    out = {"cpu_ratio": two["cpu_s"] / one["cpu_s"], "speedup": one["wall_s"] / two["wall_s"],
+           "cpu_per_cycle_1": one["cpu_s"] / both[0], "cpu_per_cycle_2": two["cpu_s"] / both[0],
+           "wall_per_cycle_1": one["wall_s"] / both[0], "wall_per_cycle_2": two["wall_s"] / both[0],
+           "full_epoch_cycles": two["full_epoch_cycles"]}
+    twos = [r for r in rows if r["processes"] == 2 and r["n_epochs"] == 1]
+    if len({cyc(r) for r in twos}) >= 2:
+        slope, fixed = np.polyfit([cyc(r) for r in twos], [r["cpu_s"] for r in twos], 1)
+        out.update(cycle_cpu_s=float(slope), fixed_cpu_s=float(fixed), epoch_cpu_from="fit",
+                   epoch_cpu_s=float(fixed + slope * out["full_epoch_cycles"]))
+    else:
+        out.update(epoch_cpu_s=out["cpu_per_cycle_2"] * out["full_epoch_cycles"], epoch_cpu_from="upper bound")
+    return out
+
+
+def epoch_wall(results: list[dict]) -> float:
+    """Mean training seconds per epoch over every run of the given results files (the
+    ``wall_s`` of each run's last epoch over its epochs: rank 0's clock, test rollouts included)."""
+    tot, n = 0.0, 0
+    for res in results:
+        for r in res["runs"]:
+            if r["history"]:
+                tot += r["history"][-1]["wall_s"]
+                n += len(r["history"])
+    if not n:
+        raise ValueError("the results hold no finished epoch")
+    return tot / n
+
+
+__all__ += ["scaling_rows", "scaling_summary", "epoch_wall"]
 
 
 def ablation_epoch(ablation: dict) -> int:

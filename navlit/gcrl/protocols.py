@@ -22,7 +22,8 @@ from .envs import make_env
 from .her_ddpg import Agent, HerConfig, _read_json, train, train_worker
 from .replay import EpisodeBuffer, sample_her
 
-__all__ = ["RUN_ROOT", "threshold_tag", "run_name", "result_name", "collect", "benchmark", "scaling"]
+__all__ = ["RUN_ROOT", "QUEUES", "threshold_tag", "run_name", "result_name", "collect", "queue_runs", "queue_status",
+           "benchmark", "scaling"]
 
 RUN_ROOT = config.REPO_ROOT / "_build" / "gcrl_runs"
 
@@ -42,9 +43,16 @@ def result_name(task: str, method: str, thr: float, emulate: int) -> str:
     return f"{task}_{method}_{threshold_tag(thr)}_w{emulate}.json"
 
 
-def collect(run_root: Path, out: Path, only: str | None = None) -> list[Path]:
+def collect(run_root: Path, out: Path, only: str | None = None, *, replace: bool = False) -> list[Path]:
     """Gather every run folder under ``run_root`` into one results file per (task, method,
-    threshold, workers); returns the files written."""
+    threshold, workers); returns the files written.
+
+    Where ``out`` already holds the file, a seed that has no run folder under ``run_root``, or
+    one with fewer epochs than the file, keeps the file's record of it (history, commands, run
+    folder; the provenance lists these seeds under ``kept_from_previous``), so a run restarted
+    elsewhere does not replace a longer committed one until it has more epochs. ``replace``:
+    write only what ``run_root`` holds.
+    """
     groups: dict[str, list[Path]] = {}
     for prog in sorted(Path(run_root).glob("*/progress.json")):
         name = prog.parent.name
@@ -53,31 +61,100 @@ def collect(run_root: Path, out: Path, only: str | None = None) -> list[Path]:
             groups.setdefault(key, []).append(prog)
     written = []
     for key, progs in groups.items():
-        runs, wall, seeds, commands, code_versions = [], 0.0, [], [], {}
+        runs, seeds, commands, code_versions, folders = {}, [], {}, {}, {}
         for prog in progs:
             d = _read_json(prog)
             cfg, hist = d["config"], d["history"]
             planned = _read_json(prog.parent / "config.json")["n_epochs"]
-            seeds.append(cfg["seed"])
+            seed = cfg["seed"]
             cmds = prog.parent / "commands.txt"
-            commands += [f"{prog.parent.name}: {c}" for c in (cmds.read_text().splitlines() if cmds.exists() else [])]
-            wall += hist[-1]["wall_s"] if hist else 0.0
-            runs.append({"seed": cfg["seed"], "epochs_done": len(hist), "epochs_planned": planned,
-                         "config": cfg, "history": hist})
-            code_versions[cfg["seed"]] = d.get("code_versions", "unversioned")
-        cfg0 = runs[0]["config"]
+            commands[seed] = [f"{prog.parent.name}: {c}" for c in (cmds.read_text().splitlines() if cmds.exists() else [])]
+            runs[seed] = {"seed": seed, "epochs_done": len(hist), "epochs_planned": planned, "config": cfg,
+                          "history": hist}
+            code_versions[seed] = d.get("code_versions", "unversioned")
+            folders[seed] = [str(prog.parent)]
+        path = Path(out) / (key + ".json")
+        kept = _keep_previous(path, runs, commands, code_versions, folders) if not replace else {}
+        runs_sorted = [runs[s] for s in sorted(runs)]
+        cfg0 = runs_sorted[0]["config"]
+        wall = sum(r["history"][-1]["wall_s"] for r in runs_sorted if r["history"])
         data = {"task": cfg0["task"], "method": cfg0["method"], "distance_threshold": cfg0["distance_threshold"],
                 "emulated_workers": cfg0["emulated_workers"] or cfg0["world_size"], "world_size": cfg0["world_size"],
-                "partial": any(r["epochs_done"] < r["epochs_planned"] for r in runs),
-                "runs": sorted(runs, key=lambda r: r["seed"])}
-        path = Path(out) / (key + ".json")
+                "partial": any(r["epochs_done"] < r["epochs_planned"] for r in runs_sorted),
+                "runs": runs_sorted}
         write_result(path, data, provenance(
-            wall_time_s=wall, seeds=sorted(seeds), run_folders=[str(p.parent) for p in progs],
-            epochs_done={r["seed"]: r["epochs_done"] for r in runs}, training_commands=commands,
+            wall_time_s=wall, seeds=sorted(runs), run_folders=[f for s in sorted(folders) for f in folders[s]],
+            epochs_done={r["seed"]: r["epochs_done"] for r in runs_sorted},
+            training_commands=[c for s in sorted(commands) for c in commands[s]],
             code_versions=code_versions,  # per seed: the epochs each version of the training code trained
+            **({"kept_from_previous": kept} if kept else {}),
             note="training wall time summed over seeds (each on `world_size` processes)"))
         written.append(path)
     return written
+
+
+def _keep_previous(path: Path, runs: dict, commands: dict, code_versions: dict, folders: dict) -> dict:
+    """Put into ``runs`` (and the other per-seed dicts) the seeds of the existing results file
+    ``path`` that the run folders lack or hold fewer epochs of; returns ``{seed: epochs}`` kept."""
+    if not path.exists():
+        return {}
+    old = _read_json(path)
+    side = path.with_name(path.name + ".provenance.json")
+    prov = _read_json(side) if side.exists() else {}
+    kept = {}
+    for r in old.get("runs", []):
+        seed = r["seed"]
+        if seed in runs and runs[seed]["epochs_done"] >= r["epochs_done"]:
+            continue
+        kept[seed] = r["epochs_done"]
+        runs[seed] = r
+        tag = f"_s{seed}"
+        commands[seed] = [c for c in prov.get("training_commands", []) if c.split(":", 1)[0].endswith(tag)]
+        folders[seed] = [f for f in prov.get("run_folders", []) if f.endswith(tag)]
+        code_versions[seed] = prov.get("code_versions", {}).get(str(seed), "unversioned")
+    return kept
+
+
+# ----------------------------------------------------------------------------------------- queues
+#: named queues of runs for ``python -m navlit.experiments gcrl --full --queue NAME``. ``thesis``:
+#: issue 18's first item, the two main claims of Fig 6.2 at the thesis' scale (HER and ours,
+#: FetchPush and FetchPickAndPlace, 3 seeds × 50 epochs).
+QUEUES: dict[str, dict] = {
+    "thesis": {"tasks": ("FetchPush", "FetchPickAndPlace"), "methods": ("her", "ours"), "seeds": (0, 1, 2),
+               "n_epochs": 50},
+}
+
+
+def queue_runs(name: str = "thesis") -> list[dict]:
+    """The runs of queue ``name`` in the order it trains them: seed by seed (every task and
+    method of one seed before the next seed), each ``{"task", "method", "seed", "n_epochs"}``."""
+    if name not in QUEUES:
+        raise ValueError(f"queue must be one of {sorted(QUEUES)}, got {name!r}")
+    q = QUEUES[name]
+    return [{"task": t, "method": m, "seed": s, "n_epochs": q["n_epochs"]}
+            for s in q["seeds"] for t in q["tasks"] for m in q["methods"]]
+
+
+def queue_status(run_root: Path, results_dir: Path, name: str = "thesis", *, emulate: int = 6,
+                 threshold: float = 0.01) -> list[dict]:
+    """Where each run of queue ``name`` stands: epochs in its run folder under ``run_root``
+    (which a rerun resumes), epochs in the results file under ``results_dir``, and the epochs
+    still to train (a run without its folder starts afresh, whatever the results file holds).
+
+    Used in the book's Chapter 6 Fetch page (the queue of issue 18).
+    """
+    from .her_ddpg import load_progress
+
+    rows = []
+    for r in queue_runs(name):
+        folder = Path(run_root) / run_name(r["task"], r["method"], threshold, emulate, r["seed"])
+        in_folder = len(load_progress(folder)) if folder.exists() else None
+        res = Path(results_dir) / result_name(r["task"], r["method"], threshold, emulate)
+        committed = next((run["epochs_done"] for run in _read_json(res)["runs"] if run["seed"] == r["seed"]), 0) \
+            if res.exists() else 0
+        rows.append({**r, "epochs in run folder": in_folder, "epochs in results": committed,
+                     "epochs to train": max(r["n_epochs"] - (in_folder or 0), 0)})
+    return rows
 
 
 # ------------------------------------------------------------------------------------- benchmark
