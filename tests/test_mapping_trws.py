@@ -177,3 +177,12 @@ def test_trws_record_compares_with_committed_traces(tmp_path):
     assert cmp["cpu_s_to_mh_heat_final_energy"]["trws_icm"] == tr["cpu_s"][0]  # ICM beats all free at once
     assert cmp["cpu_s_to_dd_best_dual"] == tr["cpu_s"][0]
     assert 0 <= rec["relative_gap"] and "scores" in rec
+    # the book's table and numbers come from exactly these records
+    from navlit.mapping import plots
+
+    traces = {"p": {**committed, "problem": {"edges": 10, "rays": 2, "observed_cells": 5}}}
+    traces["p"]["algorithms"]["bp_sum_sequential"]["model"] = "pcsm"
+    num = plots.trws_numbers(traces, {"p": rec})["p"]
+    assert num["trws_best"] == rec["best_energy"] and num["reach_trws"] == tr["cpu_s"][0]
+    assert num["best_bp"] == zero - 1.0
+    assert "| p " in plots.trws_table(traces, {"p": rec}, {"p": "p"}).replace("|p", "| p")

@@ -8,7 +8,8 @@ from .. import viz
 from ..results import table
 
 __all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
-           "plot_map_row", "load_maps", "accuracy_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap", "bench_tables"]
+           "plot_map_row", "load_maps", "accuracy_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap", "bench_tables",
+           "TRWS_PEERS", "plot_trws", "trws_numbers", "trws_table", "glue_trws_numbers"]
 
 #: colour / line style per algorithm key (Okabe–Ito)
 STYLE = {
@@ -475,3 +476,113 @@ def glue_bench_numbers(bench: dict, provenance: dict, labels: dict) -> None:
     glue("map_b_reach_meets", "meet" if ok else "miss")
     glue("map_b_never", ", ".join(labels[k] for k, v in reach.items()
                                   if v is None and k not in ("dd", "inverse")))
+
+
+# ----------------------------------------------------------------------------- §2.8: TRW-S
+#: the committed Fig 2.3 runs drawn beside TRW-S
+TRWS_PEERS = ("mh_heat", "bp_sum_random", "bp_sum_sequential", "dd", "dd_ls")
+
+
+def plot_trws(ax, records: dict, trws_rec: dict, *, title: str | None = None, legend: bool = True,
+              scale: float = 1e6, min_t: float = 1e-3):
+    """Energy (eq 2.15, PCSM) against CPU seconds: TRW-S + ICM (its maps' energies, best so far),
+    its rounded beliefs (best so far) and its dual bound, beside the committed Fig 2.3 runs
+    ``records`` of MH + heat map, BP and DD (DD's bounds dotted)."""
+    plot_energy(ax, records, keys=TRWS_PEERS, title=title, legend=False, scale=scale, min_t=min_t)
+    tr = trws_rec["trace"]
+    t = np.maximum(np.asarray(tr["cpu_s"], float), min_t)
+    k = viz.COLORS["black"]
+    ax.plot(t, np.asarray(tr["best_energy"]) / scale, color=k, lw=2.2, drawstyle="steps-post",
+            label=trws_rec["label"])
+    ax.plot(t, np.minimum.accumulate(np.asarray(tr["rounded_energy"], float)) / scale, color=k, lw=1.0,
+            ls="--", drawstyle="steps-post", label="TRW-S, rounded beliefs")
+    ax.plot(t, np.maximum.accumulate(np.asarray(tr["dual"], float)) / scale, color=k, lw=1.4, ls=":",
+            label="TRW-S: dual bound")
+    lo = min(max(tr["dual"]), *(max(records[d]["trace"]["dual"]) for d in ("dd", "dd_ls") if d in records))
+    hi = records["mh_heat"]["final_energy"]
+    ax.set_ylim(0.97 * lo / scale, 1.12 * hi / scale)
+    if legend:
+        ax.legend(fontsize=7, ncol=1)
+
+
+def trws_numbers(traces: dict, trws_recs: dict) -> dict:
+    """Per data set, the numbers the TRW-S section quotes, from the committed traces and
+    ``traces_trws_<dataset>.json`` records: MH + heat map's final energy, the best BP energy,
+    each method's CPU seconds to MH's energy, the bounds of TRW-S and DD, TRW-S's gap."""
+    out = {}
+    for d, rec in trws_recs.items():
+        a = traces[d]["algorithms"]
+        c = rec["comparison"]
+        reach = c["cpu_s_to_mh_heat_final_energy"]
+        dd_dual = c["dd_best_dual"]
+        out[d] = {"mh_heat": c["mh_heat_final_energy"], "best_bp": best_bp_energy(a),
+                  "trws_best": rec["best_energy"], "trws_rounded_best": rec["best_rounded_energy"],
+                  "trws_dual": rec["best_dual"], "dd_dual": dd_dual, "gap": rec["relative_gap"],
+                  "reach_trws": reach["trws_icm"], "reach_rounded": reach["trws_rounded"],
+                  "reach_bp_seq": reach.get("bp_sum_sequential"), "reach_mh_own": reach.get("mh_heat"),
+                  "passes": rec["passes"], "cpu_s": rec["cpu_s"], "cpu_s_per_pass": rec["cpu_s_per_pass"],
+                  "cpu_s_to_dd_dual": c["cpu_s_to_dd_best_dual"], "first_pass_cpu_s": rec["trace"]["cpu_s"][0]}
+    return out
+
+
+def trws_table(traces: dict, trws_recs: dict, titles: dict) -> str:
+    """Markdown table of the TRW-S section: energies in 1e6 nats, CPU seconds to MH + heat map's
+    final energy ("never": not within the budget), bounds, TRW-S's gap."""
+    n = trws_numbers(traces, trws_recs)
+
+    def s(v, fmt):
+        return "never" if v is None else format(v, fmt)
+
+    rows = [[titles[d], f"{v['mh_heat'] / 1e6:.3f}", f"{v['best_bp'] / 1e6:.3f}", s(v["reach_bp_seq"], ".2f"),
+             f"{v['trws_best'] / 1e6:.3f}", s(v["reach_trws"], ".2f"), f"{v['trws_rounded_best'] / 1e6:.3f}",
+             s(v["reach_rounded"], ".2f"), f"{v['trws_dual'] / 1e6:.2f}", f"{v['dd_dual'] / 1e6:.2f}",
+             f"{100 * v['gap']:.1f}%", f"{v['passes']} / {v['cpu_s']:.0f}"] for d, v in n.items()]
+    header = ["data set", "MH+heat E", "best BP E", "BP seq. CPU-s to MH", "TRW-S+ICM E", "CPU-s to MH",
+              "TRW-S rounded E", "CPU-s to MH", "TRW-S bound", "DD bound", "TRW-S gap", "passes / CPU-s"]
+    return table(rows, header)
+
+
+def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict) -> None:
+    """Glue the TRW-S section's numbers (``map_trws_...``)."""
+    glue = viz.glue
+    n = trws_numbers(traces, trws_recs)
+
+    def names(pred):
+        got = [titles[d] for d, v in n.items() if pred(v)]
+        return " and ".join(got) if got else "none of the data sets"
+
+    glue("map_trws_reached", names(lambda v: v["reach_trws"] is not None))
+    glue("map_trws_rounded_reached", names(lambda v: v["reach_rounded"] is not None))
+    glue("map_trws_below_bp", names(lambda v: v["trws_best"] < v["best_bp"]))
+    glue("map_trws_bound_above_dd", names(lambda v: v["trws_dual"] > v["dd_dual"]))
+    reach = [v["reach_trws"] for v in n.values() if v["reach_trws"] is not None]
+    glue("map_trws_reach_lo", f"{min(reach):.1f}" if reach else "–")
+    glue("map_trws_reach_hi", f"{max(reach):.1f}" if reach else "–")
+    slower = [v["reach_trws"] / v["reach_bp_seq"] for v in n.values()
+              if v["reach_trws"] is not None and v["reach_bp_seq"]]
+    glue("map_trws_slower_lo", f"{min(slower):.0f}" if slower else "–")
+    glue("map_trws_slower_hi", f"{max(slower):.0f}" if slower else "–")
+    gaps = [100 * v["gap"] for v in n.values()]
+    glue("map_trws_gap_lo", f"{min(gaps):.1f}")
+    glue("map_trws_gap_hi", f"{max(gaps):.1f}%")
+    glue("map_trws_passes_lo", f"{min(v['passes'] for v in n.values())}")
+    glue("map_trws_passes_hi", f"{max(v['passes'] for v in n.values())}")
+    glue("map_trws_pass_cpu_lo", f"{min(v['cpu_s_per_pass'] for v in n.values()):.1f}")
+    glue("map_trws_pass_cpu_hi", f"{max(v['cpu_s_per_pass'] for v in n.values()):.1f}")
+    glue("map_trws_budget", f"{max(r['budget_cpu_s'] for r in trws_recs.values()):.0f}")
+    probs = [traces[d]["problem"] for d in trws_recs]
+    glue("map_trws_ray_cells_lo", f"{min(p['edges'] / p['rays'] for p in probs):.0f}")
+    glue("map_trws_ray_cells_hi", f"{max(p['edges'] / p['rays'] for p in probs):.0f}")
+    glue("map_trws_degree_lo", f"{min(p['edges'] / p['observed_cells'] for p in probs):.0f}")
+    glue("map_trws_degree_hi", f"{max(p['edges'] / p['observed_cells'] for p in probs):.0f}")
+    glue("map_trws_dd_cpu", f"{max(traces[d]['algorithms']['dd']['cpu_s'] for d in trws_recs):.0f}")
+    first = [v["reach_trws"] <= v["first_pass_cpu_s"] for v in n.values() if v["reach_trws"] is not None]
+    glue("map_trws_first_pass", "within its first pass" if first and all(first) else "after a few passes")
+    for d, v in n.items():
+        glue(f"map_trws_{d}_best", f"{v['trws_best'] / 1e6:.3f}")
+        glue(f"map_trws_{d}_dual", f"{v['trws_dual'] / 1e6:.1f}")
+        glue(f"map_trws_{d}_dd_dual", f"{v['dd_dual'] / 1e6:.1f}")
+        glue(f"map_trws_{d}_gap", f"{100 * v['gap']:.1f}%")
+        glue(f"map_trws_{d}_reach", "never" if v["reach_trws"] is None else f"{v['reach_trws']:.1f}")
+        dd = v["cpu_s_to_dd_dual"]
+        glue(f"map_trws_{d}_to_dd_dual", "not within its budget" if dd is None else f"after {dd:.0f} CPU-s")
