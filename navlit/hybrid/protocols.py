@@ -12,10 +12,18 @@ references (wall follower, BFS oracle) with :func:`navlit.nav.evaluate.evaluate`
 * the planning maps Square / Wrench / Goal (stage 1 rules: the map file's goal and spawn), 100
   episodes each, with the shortest-path choice rate (§5.5.1).
 
-A NavA3C+D1D2L row comes from Chapter 5's committed ``book/results/nav/{unseen,planning}.json``
-when they hold one, or is evaluated here from ``nav_checkpoint``. Files: ``unseen.json`` and
+The ``hybrid-learned`` rows use the learned goal-conditioned controller of
+:mod:`navlit.hybrid.learned` (Chapter 6's method) in place of pure pursuit, from the checkpoint
+``controller.pt`` (``train_controller=True`` trains it first and also writes ``controller.json``:
+its training log and the waypoint benchmark against pure pursuit on the unseen maps).
+
+The NavA3C+D1D2L rows (run :data:`NAV_RUNS`, the agent whose checkpoint Chapter 5 commits,
+``book/results/nav/checkpoints/stage5_n1000.pt``) come from Chapter 5's committed
+``book/results/nav/{unseen,planning}.json``, which hold them on the same 100 unseen maps and
+episodes, or are evaluated here from ``nav_checkpoint``. Files: ``unseen.json`` and
 ``planning.json`` with rows in Chapter 5's eval-row format (``/work/notes/nav_results_format.md``),
-plus ``targets.json`` (the issue's three targets, measured).
+plus ``targets.json`` (the issue's three targets, measured). With ``add=True`` only the named
+agents are evaluated and the other rows of the existing files are kept.
 
 :func:`benchmark`: ``steps_per_s`` — env-steps/s of the hybrid agent with mapping, planning and
 control, env included, 64 envs on one core (numba with one thread); ``replan_ms`` — median time
@@ -33,13 +41,21 @@ from .. import config
 from ..results import provenance, write_result
 from .agent import MAPS, HybridAgent
 
-__all__ = ["AGENTS", "make_agent", "run_experiment", "benchmark", "TARGETS", "PLANNING_MAPS"]
+__all__ = ["AGENTS", "make_agent", "run_experiment", "train_learned_controller", "benchmark", "TARGETS",
+           "PLANNING_MAPS", "NAV_RUNS", "CONTROLLER"]
+
+#: the committed learned controller (written by ``python -m navlit.experiments hybrid --full
+#: --train-controller``)
+CONTROLLER = "controller.pt"
+#: Chapter 5's NavA3C+D1D2L runs shown beside the hybrid (the one whose checkpoint is committed)
+NAV_RUNS = ("stage5_n1000",)
 
 #: agent name -> constructor (the rows of the Chapter 7 table)
 AGENTS = {
     "hybrid": lambda: HybridAgent("inverse"),
     "hybrid-bp": lambda: HybridAgent("bp"),
     "hybrid-oracle-map": lambda: HybridAgent("oracle", name="hybrid-oracle-map"),
+    "hybrid-learned": lambda: _learned_agent(None),
     "wall-follower": lambda: "wall-follower",
     "oracle": lambda: "oracle",
 }
@@ -50,18 +66,39 @@ TARGETS = (("latency_1_gt_1", "unseen", ">", 1.0), ("distance_inefficiency", "un
 THESIS_NAVA3C_PLANNING = {"square": 0.504, "wrench": 0.329, "goal": 0.426}
 
 
-def make_agent(name: str):
-    """The agent of a Chapter 7 row by name (:data:`AGENTS`), ``"hybrid:<map>"`` with ``<map>`` one
-    of :data:`navlit.hybrid.agent.MAPS` (the ``--agent hybrid[:...]`` spelling of Chapter 5's
-    evaluation command line), or NavA3C from a checkpoint path."""
+def _learned_agent(checkpoint=None, map: str = "inverse"):
+    """The hybrid with the learned controller of ``checkpoint`` (default: the committed one)."""
+    from .learned import LearnedController, LearnedHybridAgent
+
+    path = Path(checkpoint) if checkpoint is not None else config.results_path("hybrid", CONTROLLER)
+    return LearnedHybridAgent(LearnedController.load(path), map)
+
+
+def make_agent(name: str, controller=None):
+    """The agent of a Chapter 7 row by name (:data:`AGENTS`), the ``--agent hybrid[:...]`` spelling
+    of Chapter 5's evaluation command line, or NavA3C from a checkpoint path.
+
+    Parameters
+    ----------
+    name : a key of :data:`AGENTS`; ``"hybrid:<map>"`` with ``<map>`` one of
+        :data:`navlit.hybrid.agent.MAPS`; ``"hybrid:learned"`` (the learned controller) or
+        ``"hybrid:<file>.pt"`` (the learned controller of that checkpoint); or a NavA3C
+        checkpoint file.
+    controller : learned-controller checkpoint for ``hybrid-learned`` / ``hybrid:learned``
+        (default: the committed ``book/results/hybrid/controller.pt``).
+    """
+    if name in ("hybrid-learned", "hybrid:learned"):
+        return _learned_agent(controller)
     if name in AGENTS:
         return AGENTS[name]()
     if name.startswith("hybrid:"):
         kind = name.split(":", 1)[1]
         if kind in MAPS:
             return HybridAgent(kind)
-        raise ValueError(f"--agent {name!r}: after 'hybrid:' give a map ({', '.join(MAPS)}); a learned "
-                         f"controller checkpoint is not supported yet (the controller is pure pursuit)")
+        if kind.endswith(".pt"):
+            return _learned_agent(kind)
+        raise ValueError(f"--agent {name!r}: after 'hybrid:' give a map ({', '.join(MAPS)}), 'learned' "
+                         f"or a learned-controller checkpoint file (.pt)")
     p = Path(name)
     if p.is_file():
         from ..nav.a2c import NavA3CAgent
@@ -71,16 +108,81 @@ def make_agent(name: str):
 
 
 def _nav_rows(name: str) -> list[dict]:
-    """Chapter 5's trained NavA3C rows of results file ``name`` (none if it is not there)."""
+    """Chapter 5's NavA3C rows (runs :data:`NAV_RUNS`) of results file ``name``, stage 5
+    conditions (apples, random textures); none if the file is not there."""
     try:
         from ..results import read_result
 
         data, _ = read_result("nav", name)
     except Exception:  # noqa: BLE001 - no Chapter 5 results yet
         return []
-    return [r for r in data.get("rows", []) if r.get("kind") == "trained"
-            and r.get("condition", {}) == {"apples": True, "random_textures": True}] if name == "unseen" else \
-        [r for r in data.get("rows", []) if r.get("kind") == "trained"]
+    return [r for r in data.get("rows", []) if r.get("kind") == "trained" and r.get("run") in NAV_RUNS
+            and r.get("condition", {}) == {"apples": True, "random_textures": True}]
+
+
+def _read_rows(path: Path) -> list[dict]:
+    import json
+
+    try:
+        return list(json.loads(Path(path).read_text()).get("rows", []))
+    except (OSError, ValueError):
+        return []
+
+
+def _kept(path: Path, old: list[dict], rows: list[dict]) -> dict:
+    """Provenance of the rows an ``add`` run kept: their agents and the run that computed them."""
+    kept = sorted({r["agent"] for r in rows if any(r is o for o in old)})
+    if not kept:
+        return {}
+    import json
+
+    try:
+        before = json.loads(Path(str(path) + ".provenance.json").read_text())
+    except (OSError, ValueError):
+        before = {}
+    return {"kept_rows": {"agents": kept, **{k: before.get(k) for k in ("command", "git_commit", "date")}}}
+
+
+def train_learned_controller(out, *, full: bool = False, seed: int = config.SEED, command=None,
+                             progress: bool = False) -> list[Path]:
+    """Train the learned controller (:func:`navlit.hybrid.learned.train_controller`; the default
+    :class:`~navlit.hybrid.learned.ControllerConfig` with ``full``, else its quick one), write
+    ``controller.pt`` and ``controller.json`` (training log; :func:`~navlit.hybrid.learned.waypoint_benchmark`
+    of it and of pure pursuit on the unseen maps, which training never sees) with provenance.
+
+    Returns the written paths.
+    """
+    import resource
+
+    from ..nav.protocols import test_mazes
+    from .control import PurePursuit
+    from .learned import ControllerConfig, train_controller, waypoint_benchmark
+
+    out = Path(out)
+    cfg = ControllerConfig() if full else ControllerConfig.quick()
+    log = (lambda s, **m: print(f"controller {s} env steps: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()),
+                                flush=True)) if progress else None
+    t0 = time.perf_counter()
+    ctrl = train_controller(cfg, seed=seed, log=log)
+    train_s = time.perf_counter() - t0
+    prov = provenance(wall_time_s=train_s, seeds=[seed], command=command, full=bool(full),
+                      controller_config=cfg.to_dict(), cpu_s=ctrl.history["cpu_s"][-1])
+    written = [ctrl.save(out / CONTROLLER, prov)]
+    n_maps, steps = (100, 1200) if full else (8, 200)
+    mazes = test_mazes(n_maps)
+    bench = {}
+    for key, c in (("learned", ctrl), ("pure-pursuit", PurePursuit())):
+        c0 = time.process_time()
+        bench[key] = {**waypoint_benchmark(c, mazes, n_envs=n_maps, steps=steps, seed=seed + 1),
+                      "cpu_s": time.process_time() - c0}
+    data = {"full": bool(full), "seed": int(seed), "config": cfg.to_dict(), "history": ctrl.history,
+            "train_cpu_s": ctrl.history["cpu_s"][-1], "train_wall_s": train_s,
+            "benchmark": {"mazes": f"the first {n_maps} unseen test maps", "steps_per_env": steps,
+                          "n_envs": n_maps, **bench},
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], command=command, full=bool(full))
+    written.append(write_result(out / "controller.json", data, prov))
+    return written
 
 
 def _label(r: dict, agent: str, eval_set: str, stage: int, **more) -> dict:
@@ -90,7 +192,8 @@ def _label(r: dict, agent: str, eval_set: str, stage: int, **more) -> dict:
 
 
 def run_experiment(out, *, full: bool = False, seed: int = config.SEED, agents=None, nav_checkpoint=None,
-                   progress: bool = False, command=None, planning_episodes: int | None = None) -> list[Path]:
+                   progress: bool = False, command=None, planning_episodes: int | None = None,
+                   controller=None, train_controller: bool = False, add: bool = False) -> list[Path]:
     """Evaluate every Chapter 7 agent on the unseen and the planning maps; write the results.
 
     Parameters
@@ -101,6 +204,10 @@ def run_experiment(out, *, full: bool = False, seed: int = config.SEED, agents=N
     agents : names from :data:`AGENTS` (default all).
     nav_checkpoint : a NavA3C+D1D2L checkpoint to evaluate beside them (optional).
     planning_episodes : episodes per planning map (default 100 with ``full``, else 2).
+    controller : learned-controller checkpoint of the ``hybrid-learned`` rows (default:
+        ``out/controller.pt`` if it exists, else the committed one).
+    train_controller : first train the learned controller (:func:`train_learned_controller`).
+    add : keep the rows of the agents not evaluated now from the existing files in ``out``.
 
     Returns the written paths.
     """
@@ -120,18 +227,27 @@ def run_experiment(out, *, full: bool = False, seed: int = config.SEED, agents=N
     plan_eps = int(planning_episodes or (100 if full else 2))
     out = Path(out)
     written = []
+    if train_controller:
+        written += train_learned_controller(out, full=full, seed=seed, command=command, progress=progress)
+    if controller is None and (out / CONTROLLER).is_file():
+        controller = out / CONTROLLER
+    old_unseen = _read_rows(out / "unseen.json") if add else []
+    old_planning = _read_rows(out / "planning.json") if add else []
     # ---- unseen maps (stage 5 rules, as Chapter 5's unseen.json)
     t0 = time.perf_counter()
     mazes = test_mazes(n_maps)
     cfg = NavConfig.stage(5, episode_steps=steps)
     rows = []
     for n in names:
-        r = evaluate(make_agent(n), mazes, episodes=1, seed=seed, config=cfg, progress=progress)
+        r = evaluate(make_agent(n, controller), mazes, episodes=1, seed=seed, config=cfg, progress=progress)
         rows.append(_label(r, r["agent"] if n not in AGENTS else n, "unseen", 5))
+    labels = {r["agent"] for r in rows}
+    rows = [r for r in old_unseen if r["agent"] not in labels and "reference" not in r] + rows
     rows += [dict(r, reference="book/results/nav/unseen.json") for r in _nav_rows("unseen")] if full else []
     unseen = {"n_test_maps": len(mazes), "test_maps": [m.name for m in mazes], "episode_steps": steps,
               "full": bool(full), "seed": int(seed), "rows": rows}
-    prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], command=command, full=bool(full))
+    prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], command=command, full=bool(full),
+                      **_kept(out / "unseen.json", old_unseen, rows))
     written.append(write_result(out / "unseen.json", unseen, prov))
     # ---- planning maps (stage 1 rules)
     t0 = time.perf_counter()
@@ -140,13 +256,16 @@ def run_experiment(out, *, full: bool = False, seed: int = config.SEED, agents=N
     prow = []
     for n in names:
         for key in PLANNING_MAPS:
-            r = evaluate(make_agent(n), pm[key], episodes=plan_eps, seed=seed, config=cfg1, planning=True,
-                         progress=progress)
+            r = evaluate(make_agent(n, controller), pm[key], episodes=plan_eps, seed=seed, config=cfg1,
+                         planning=True, progress=progress)
             prow.append(_label(r, r["agent"] if n not in AGENTS else n, "planning", 1, planning_map=key))
+    labels = {r["agent"] for r in prow}
+    prow = [r for r in old_planning if r["agent"] not in labels and "reference" not in r] + prow
     prow += [dict(r, reference="book/results/nav/planning.json") for r in _nav_rows("planning")] if full else []
     planning = {"maps": list(PLANNING_MAPS), "episodes": plan_eps, "episode_steps": steps, "full": bool(full),
                 "seed": int(seed), "thesis_nava3c": THESIS_NAVA3C_PLANNING, "rows": prow}
-    prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], command=command, full=bool(full))
+    prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], command=command, full=bool(full),
+                      **_kept(out / "planning.json", old_planning, prow))
     written.append(write_result(out / "planning.json", planning, prov))
     # ---- the targets, measured
     targets = []
