@@ -8,7 +8,9 @@ Three layers, each a separate object with a small interface (swap any of them):
   in map coordinates once seen;
 * planning (:mod:`.planning`): Dijkstra on the current map, frontier exploration while the goal is
   unknown, replanning when the map changes, waypoints;
-* control (:mod:`.control`): pure pursuit to the next waypoint with Chapter 5's four actions.
+* control (:mod:`.control`): pure pursuit to the next waypoint with Chapter 5's four actions, or
+  (:mod:`.learned`) a goal-conditioned Q(s, a, g) trained with Chapter 6's method (path rewards,
+  the one-step loss, HER without reward recomputation), from the first-person depth scan.
 
 :class:`.agent.HybridAgent` follows Chapter 5's Agent protocol, so
 :func:`navlit.nav.evaluate.evaluate` measures it with the metrics of §5.4.2;
@@ -27,6 +29,18 @@ from .control import PurePursuit, pure_pursuit_actions
 from .mapping import BPMap, GoalMemory, InverseModelMap, OracleMap, cell_map, depth_scan, detect_goal
 from .planning import Planner, descend, dijkstra, frontier_cells
 
-__all__ = ["HybridAgent", "HybridState", "MAPS", "PurePursuit", "pure_pursuit_actions", "BPMap", "GoalMemory",
+#: names of :mod:`.learned` (imported on first use: it needs torch)
+_LEARNED = ("ControllerConfig", "LearnedController", "LearnedHybridAgent", "train_controller", "waypoint_benchmark")
+
+
+def __getattr__(name):
+    if name in _LEARNED:
+        from . import learned
+
+        return getattr(learned, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [*_LEARNED, "HybridAgent", "HybridState", "MAPS", "PurePursuit", "pure_pursuit_actions", "BPMap", "GoalMemory",
            "InverseModelMap", "OracleMap", "cell_map", "depth_scan", "detect_goal", "Planner", "descend",
            "dijkstra", "frontier_cells"]
