@@ -219,7 +219,8 @@ class Claim:
     ----------
     key : short identifier.
     chapter : the thesis chapter whose result it is (2-7).
-    section : where the thesis says it ("§2.7", "Ch 7").
+    section : where the thesis says it ("§2.7", "conclusion" for Chapter 7's text, "target" for
+        the hybrid's targets).
     claim : the statement, quoted or paraphrased.
     thesis : the thesis' number (or "qualitative").
     rule : the verdict rule in words (the code is ``measure``).
@@ -582,13 +583,13 @@ CLAIMS: tuple[Claim, ...] = (
           "ours needs far fewer reward computations than HER for the same success", "qualitative (Fig 6.2)",
           "reproduced if, on FetchReach and FetchPush, HER's reward computations at its first 0.9 success "
           "exceed ours at ours; partly if on one", _GC, _m_reward_count),
-    Claim("ch7-drl-no-map", 7, "Ch 7 text, §5.6",
+    Claim("ch7-drl-no-map", 7, "conclusion, §5.6",
           "\"we do not have a navigation driven DRL algorithm that learns to build a map in novel "
           "environments\"", "Latency 1:>1 ≈ 1 on unseen maps (Fig 5.5)",
-          "reproduced if NavA3C+D1D2L (most training maps) on the 100 unseen maps fails Chapter 5's "
+          "reproduced if NavA3C+D1D2L (most training maps) on the unseen maps fails Chapter 5's "
           "exploitation verdict against the wall follower and the oracle",
           ("nav/unseen.json",), _m_drl_no_map),
-    Claim("ch7-hybrid", 7, "Ch 7 text, Fig 7.1",
+    Claim("ch7-hybrid", 7, "conclusion, Fig 7.1",
           "hypothesis: classical mapping and planning above the controller gives the map exploitation "
           "DRL does not learn", "proposed only",
           "reproduced if the hybrid passes the exploitation verdict on the unseen maps and NavA3C+D1D2L "
