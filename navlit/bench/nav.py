@@ -21,6 +21,10 @@ Rows (``metric``):
   ``env_fps`` / the fastest peer whose frames passed the output check (finite, expected shape,
   depth not constant); ``cpu_ratio`` the same on CPU time; ``meets_target`` needs both >= 5.
 
+``ratio_interleaved_vizdoom`` (full mode, where ViZDoom runs) times navlit's env and ViZDoom in
+back-to-back pairs on the same core, so both see the same load: the fair wall-clock ratio on a
+shared machine.
+
 Every measured row also holds ``load_avg_1m``, the machine's 1-minute load average just before it
 (the machine is shared: compare the wall-clock rates with it in mind).
 
@@ -377,58 +381,114 @@ def steps_ok(value: float | None, target: float) -> bool | None:
 
 
 # -------------------------------------------------------------------------------------- peers
-def vizdoom_fps(quick: bool = False) -> dict:
-    """ViZDoom, headless (``window_visible`` False), 160×120 RGB24 + depth buffer, the
-    ``my_way_home`` maze scenario, HUD / weapon / crosshair / effects off (its fastest frames),
-    one env, one core."""
-    s = _sizes(quick)
+@contextlib.contextmanager
+def _vizdoom_game(chunk: int):
+    """A started ViZDoom game (the settings of :func:`vizdoom_fps`) as ``(run_chunk, last,
+    (h, w))``: ``run_chunk()`` runs ``chunk`` random-action steps, ``last`` holds the last RGB and
+    depth buffers. Closed on exit; call it inside :func:`_cores` so the engine inherits the CPU."""
     try:
         import vizdoom as vzd
     except ImportError as exc:
         raise _Unavailable("vizdoom is not installed", f"{exc}; {_INSTALL['vizdoom']}") from exc
     w, h = 160, 120
-    with _cores(1), _stdout_to_stderr():  # the engine process starts in init(): it inherits the one CPU
-        game = vzd.DoomGame()
-        game.load_config(os.path.join(vzd.scenarios_path, "my_way_home.cfg"))
-        game.set_window_visible(False)
-        game.set_mode(vzd.Mode.PLAYER)
-        game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
-        game.set_screen_format(vzd.ScreenFormat.RGB24)
-        game.set_depth_buffer_enabled(True)
-        for opt in ("hud", "minimal_hud", "weapon", "crosshair", "decals", "particles", "effects_sprites",
-                    "messages", "corpses", "screen_flashes"):
-            getattr(game, f"set_render_{opt}", lambda v: None)(False)
-        game.set_episode_timeout(1200)
-        try:
-            game.init()
-        except Exception as exc:  # noqa: BLE001 - the engine's own error says why
-            raise _Unavailable("ViZDoom cannot start headless", f"{type(exc).__name__}: {exc}") from exc
-        try:
-            buttons = game.get_available_buttons()
-            moves = np.eye(len(buttons), dtype=np.int32).tolist()
-            last = {}
-
-            def step(a):
-                game.make_action(moves[a % len(moves)], 1)
-                if game.is_episode_finished():
-                    return True
-                st = game.get_state()
-                last["obs"], last["depth"] = st.screen_buffer, st.depth_buffer
-                return False
-
-            fn = _drive(step, game.new_episode, len(moves), s["chunk"])
-            t = _time(fn, s)
-        finally:
-            game.close()
+    game = vzd.DoomGame()
+    game.load_config(os.path.join(vzd.scenarios_path, "my_way_home.cfg"))
+    game.set_window_visible(False)
+    game.set_mode(vzd.Mode.PLAYER)
+    game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
+    game.set_screen_format(vzd.ScreenFormat.RGB24)
+    game.set_depth_buffer_enabled(True)
+    for opt in ("hud", "minimal_hud", "weapon", "crosshair", "decals", "particles", "effects_sprites",
+                "messages", "corpses", "screen_flashes"):
+        getattr(game, f"set_render_{opt}", lambda v: None)(False)
+    game.set_episode_timeout(1200)
     try:
-        check_frame(last["obs"], last["depth"], (h, w))
+        game.init()
+    except Exception as exc:  # noqa: BLE001 - the engine's own error says why
+        raise _Unavailable("ViZDoom cannot start headless", f"{type(exc).__name__}: {exc}") from exc
+    try:
+        buttons = game.get_available_buttons()
+        moves = np.eye(len(buttons), dtype=np.int32).tolist()
+        last = {}
+
+        def step(a):
+            game.make_action(moves[a % len(moves)], 1)
+            if game.is_episode_finished():
+                return True
+            st = game.get_state()
+            last["obs"], last["depth"] = st.screen_buffer, st.depth_buffer
+            return False
+
+        yield _drive(step, game.new_episode, len(moves), chunk), last, (h, w)
+    finally:
+        game.close()
+
+
+def _check_vizdoom(last, shape) -> None:
+    try:
+        check_frame(last["obs"], last["depth"], shape)
     except (ValueError, KeyError) as exc:
         raise _Unavailable("ViZDoom frames failed the output check", str(exc)) from exc
+
+
+def vizdoom_fps(quick: bool = False) -> dict:
+    """ViZDoom, headless (``window_visible`` False), 160×120 RGB24 + depth buffer, the
+    ``my_way_home`` maze scenario, HUD / weapon / crosshair / effects off (its fastest frames),
+    one env, one core."""
+    s = _sizes(quick)
+    with _cores(1), _stdout_to_stderr():  # the engine process starts in init(): it inherits the one CPU
+        with _vizdoom_game(s["chunk"]) as (fn, last, (h, w)):
+            t = _time(fn, s)
+    _check_vizdoom(last, (h, w))
     row = _fps_row("vizdoom_fps", t, s["chunk"], peer=f"ViZDoom {_version('vizdoom')}",
                    setup=f"my_way_home, {w}x{h} RGB24 + depth (smallest ViZDoom resolution), "
                          "window off, 1 core")
     row["mpix_per_s"] = row["value"] * w * h / 1e6
     return row
+
+
+def interleaved_vs_vizdoom(quick: bool = False, rounds: int | None = None) -> dict:
+    """``ratio_interleaved_vizdoom`` row: navlit's one-env frames/s over ViZDoom's, timed back to
+    back on the same core (a chunk of :class:`NavMazeEnv` steps, then a chunk of ViZDoom steps,
+    ``rounds`` times), so that both see the same load; ``value`` is the median of the per-round
+    wall-clock ratios (``min``/``max`` their spread), ``cpu_ratio`` the median of the same ratios
+    in CPU time (process and children). On a shared machine the separate medians of ``env_fps``
+    and ``vizdoom_fps`` may be taken under different loads; these pairs are not."""
+    s = _sizes(quick)
+    rounds = (3 if quick else 9) if rounds is None else int(rounds)
+    from ..nav import env as nav_env
+
+    env = nav_env.NavMazeEnv()
+    env.reset(seed=0)
+    ours_chunk = 10 * s["chunk"]  # ~10x faster per step: chunks of similar duration
+
+    def step(a):
+        obs, r, term, trunc, info = env.step(a)
+        return term or trunc
+
+    ours = _drive(step, env.reset, 4, ours_chunk)
+    wall, cpu = [], []
+    with _cores(1), _stdout_to_stderr():
+        with _vizdoom_game(s["chunk"]) as (theirs, last, shape):
+            ours()
+            theirs()  # warm-up
+            for _ in range(rounds):
+                t0, c0 = time.perf_counter(), _cpu_seconds()
+                ours()
+                t1, c1 = time.perf_counter(), _cpu_seconds()
+                theirs()
+                t2, c2 = time.perf_counter(), _cpu_seconds()
+                wall.append((ours_chunk / (t1 - t0)) / (s["chunk"] / (t2 - t1)))
+                if c1 > c0 and c2 > c1:
+                    cpu.append((ours_chunk / (c1 - c0)) / (s["chunk"] / (c2 - c1)))
+    _check_vizdoom(last, shape)
+    med = float(np.median(wall))
+    return {"metric": "ratio_interleaved_vizdoom", "value": med, "unit": "x", "peer": "vizdoom",
+            "min": float(np.min(wall)), "max": float(np.max(wall)), "repeats": len(wall),
+            "cpu_ratio": float(np.median(cpu)) if cpu else None, "target": TARGET_RATIO,
+            "meets_target": bool(min(med, float(np.median(cpu)) if cpu else med) >= TARGET_RATIO),
+            "setup": f"{rounds} back-to-back pairs: {ours_chunk} NavMazeEnv steps, then {s['chunk']} ViZDoom "
+                     "steps, 1 core"}
 
 
 def miniworld_fps(quick: bool = False) -> dict:
@@ -525,6 +585,8 @@ def run(quick: bool = False) -> list[dict]:
     else:
         why = "no peer measured" if not measured else "env_fps not measured"
         rows.append(_missing_row("ratio_vs_fastest_peer", why, unit="x", target=TARGET_RATIO))
+    if not quick and not isinstance(peers.get("vizdoom"), str):
+        rows.append(_measure("ratio_interleaved_vizdoom", interleaved_vs_vizdoom, quick, "x"))
     for row in rows:
         row.pop("reason", None)
     return rows
