@@ -516,12 +516,17 @@ def trws_numbers(traces: dict, trws_recs: dict) -> dict:
         reach = c["cpu_s_to_mh_heat_final_energy"]
         dd_dual = c["dd_best_dual"]
         out[d] = {"mh_heat": c["mh_heat_final_energy"], "best_bp": best_bp_energy(a),
+                  "best_any": min(v["best_energy"] for v in a.values() if v.get("model", "pcsm") == "pcsm"),
                   "trws_best": rec["best_energy"], "trws_rounded_best": rec["best_rounded_energy"],
                   "trws_dual": rec["best_dual"], "dd_dual": dd_dual, "gap": rec["relative_gap"],
                   "reach_trws": reach["trws_icm"], "reach_rounded": reach["trws_rounded"],
-                  "reach_bp_seq": reach.get("bp_sum_sequential"), "reach_mh_own": reach.get("mh_heat"),
+                  "reach_bp_seq_committed": reach.get("bp_sum_sequential"), "reach_mh_own": reach.get("mh_heat"),
                   "passes": rec["passes"], "cpu_s": rec["cpu_s"], "cpu_s_per_pass": rec["cpu_s_per_pass"],
                   "cpu_s_to_dd_dual": c["cpu_s_to_dd_best_dual"], "first_pass_cpu_s": rec["trace"]["cpu_s"][0]}
+        here = c.get("same_machine", {})  # sequential BP and ICM rerun beside TRW-S (same machine)
+        out[d]["reach_bp_seq"] = here.get("bp_sum_sequential", {}).get("cpu_s_to_target", reach.get("bp_sum_sequential"))
+        out[d]["reach_icm"] = here.get("icm", {}).get("cpu_s_to_target", reach.get("icm"))
+        out[d]["icm_best"] = here.get("icm", {}).get("best_energy", a.get("icm", {}).get("best_energy"))
     return out
 
 
@@ -534,18 +539,25 @@ def trws_table(traces: dict, trws_recs: dict, titles: dict) -> str:
         return "never" if v is None else format(v, fmt)
 
     rows = [[titles[d], f"{v['mh_heat'] / 1e6:.3f}", f"{v['best_bp'] / 1e6:.3f}", s(v["reach_bp_seq"], ".2f"),
+             s(v["reach_icm"], ".2f"),
              f"{v['trws_best'] / 1e6:.3f}", s(v["reach_trws"], ".2f"), f"{v['trws_rounded_best'] / 1e6:.3f}",
              s(v["reach_rounded"], ".2f"), f"{v['trws_dual'] / 1e6:.2f}", f"{v['dd_dual'] / 1e6:.2f}",
              f"{100 * v['gap']:.1f}%", f"{v['passes']} / {v['cpu_s']:.0f}"] for d, v in n.items()]
-    header = ["data set", "MH+heat E", "best BP E", "BP seq. CPU-s to MH", "TRW-S+ICM E", "CPU-s to MH",
+    header = ["data set", "MH+heat E", "best BP E", "BP seq. CPU-s to MH", "ICM CPU-s to MH", "TRW-S+ICM E",
+              "CPU-s to MH",
               "TRW-S rounded E", "CPU-s to MH", "TRW-S bound", "DD bound", "TRW-S gap", "passes / CPU-s"]
     return table(rows, header)
 
 
-def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict) -> None:
-    """Glue the TRW-S section's numbers (``map_trws_...``)."""
+def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict, provenances: tuple | None = None) -> None:
+    """Glue the TRW-S section's numbers (``map_trws_...``); ``provenances``: the provenance
+    records of one committed traces file and one TRW-S file (their machines are named)."""
     glue = viz.glue
     n = trws_numbers(traces, trws_recs)
+    if provenances is not None:
+        glue("map_committed_machine", provenances[0]["machine"]["cpu"])
+        glue("map_trws_machine", provenances[1]["machine"]["cpu"])
+        glue("map_trws_load", f"{np.median([r['load_avg_1m'] for r in trws_recs.values()]):.0f}")
 
     def names(pred):
         got = [titles[d] for d, v in n.items() if pred(v)]
@@ -554,10 +566,18 @@ def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict) -> None:
     glue("map_trws_reached", names(lambda v: v["reach_trws"] is not None))
     glue("map_trws_rounded_reached", names(lambda v: v["reach_rounded"] is not None))
     glue("map_trws_below_bp", names(lambda v: v["trws_best"] < v["best_bp"]))
+    glue("map_trws_lowest", names(lambda v: v["trws_best"] < v["best_any"]))
     glue("map_trws_bound_above_dd", names(lambda v: v["trws_dual"] > v["dd_dual"]))
     reach = [v["reach_trws"] for v in n.values() if v["reach_trws"] is not None]
     glue("map_trws_reach_lo", f"{min(reach):.1f}" if reach else "–")
     glue("map_trws_reach_hi", f"{max(reach):.1f}" if reach else "–")
+    icm = [v["reach_icm"] for v in n.values()]
+    glue("map_trws_icm_never", names(lambda v: v["reach_icm"] is None))
+    glue("map_trws_icm_reach_lo", f"{min(r for r in icm if r is not None):.2f}" if any(icm) else "–")
+    glue("map_trws_icm_reach_hi", f"{max(r for r in icm if r is not None):.2f}" if any(icm) else "–")
+    bps = [v["reach_bp_seq"] for v in n.values() if v["reach_bp_seq"] is not None]
+    glue("map_trws_bp_reach_lo", f"{min(bps):.2f}" if bps else "–")
+    glue("map_trws_bp_reach_hi", f"{max(bps):.2f}" if bps else "–")
     slower = [v["reach_trws"] / v["reach_bp_seq"] for v in n.values()
               if v["reach_trws"] is not None and v["reach_bp_seq"]]
     glue("map_trws_slower_lo", f"{min(slower):.0f}" if slower else "–")
@@ -576,10 +596,15 @@ def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict) -> None:
     glue("map_trws_degree_lo", f"{min(p['edges'] / p['observed_cells'] for p in probs):.0f}")
     glue("map_trws_degree_hi", f"{max(p['edges'] / p['observed_cells'] for p in probs):.0f}")
     glue("map_trws_dd_cpu", f"{max(traces[d]['algorithms']['dd']['cpu_s'] for d in trws_recs):.0f}")
+    rise = [100 * (r["trace"]["dual"][-1] - r["trace"]["dual"][-6]) / abs(r["trace"]["dual"][-1])
+            for r in trws_recs.values() if len(r["trace"]["dual"]) > 5]
+    glue("map_trws_last_rise_lo", f"{min(rise):.1f}" if rise else "–")
+    glue("map_trws_last_rise_hi", f"{max(rise):.1f}%" if rise else "–")
     first = [v["reach_trws"] <= v["first_pass_cpu_s"] for v in n.values() if v["reach_trws"] is not None]
     glue("map_trws_first_pass", "within its first pass" if first and all(first) else "after a few passes")
     for d, v in n.items():
         glue(f"map_trws_{d}_best", f"{v['trws_best'] / 1e6:.3f}")
+        glue(f"map_trws_{d}_icm_best", "–" if v["icm_best"] is None else f"{v['icm_best'] / 1e6:.3f}")
         glue(f"map_trws_{d}_dual", f"{v['trws_dual'] / 1e6:.1f}")
         glue(f"map_trws_{d}_dd_dual", f"{v['dd_dual'] / 1e6:.1f}")
         glue(f"map_trws_{d}_gap", f"{100 * v['gap']:.1f}%")

@@ -34,7 +34,8 @@ from .trws import trws
 
 __all__ = ["CODE", "DATASETS_FULL", "DD_STEPS", "LP_STRIDE", "LP_KEYS", "FIG_2_3", "checkpoint", "downsample", "run_one",
            "run_experiment", "dd_steps", "lp_check", "benchmark", "reach_times", "summary_entry", "warm_up",
-           "summary_from_results", "write_summary", "peer_agreement", "TRWS_BUDGET", "trws_record", "trws_experiment"]
+           "summary_from_results", "write_summary", "peer_agreement", "TRWS_BUDGET", "PEERS_HERE", "trws_record",
+           "trws_experiment"]
 
 DATASETS_FULL = ("cave", "hospital_section", "intel")
 #: the modules the checkpointed records depend on (with what they import: :func:`navlit.results.code_files`)
@@ -325,11 +326,29 @@ def trws_record(problem, budget: float, *, icm: bool = True, committed: dict | N
     return rec
 
 
+#: the committed runs rerun beside TRW-S (on the machine that runs it), with their CPU budgets
+PEERS_HERE = {"bp_sum_sequential": 5.0, "icm": 5.0}
+
+
+def _peers_here(problem, target: float, seed: int) -> dict:
+    """Rerun the fast peers of :data:`PEERS_HERE` (warmed up) on ``problem``: each one's CPU seconds
+    to ``target`` (None: not within its budget), best energy, CPU seconds and the load."""
+    out = {}
+    for key, budget in PEERS_HERE.items():
+        warm_up(key, problem.graph)
+        res = run_algorithm(key, problem.graph, cpu_budget_s=budget, seed=seed)
+        out[key] = {"label": res.name, "cpu_s_to_target": res.cpu_to_reach(target), "best_energy": res.best_energy,
+                    "cpu_s": float(res.trace["cpu_s"][-1]), "load_avg_1m": os.getloadavg()[0]}
+    return out
+
+
 def trws_experiment(s: dict, out, *, full: bool) -> dict:
     """§2.8: TRW-S on every data set of ``s["datasets"]`` for ``s["trws_budget"]`` CPU seconds each
     (checkpointed per data set), compared with the committed Fig 2.3 traces
     (``traces_<dataset>.json`` in ``out``, read, not rewritten). Writes
-    ``traces_trws_<dataset>.json`` with provenance into ``out``; returns ``{dataset: record}``."""
+    ``traces_trws_<dataset>.json`` with provenance into ``out``; returns ``{dataset: record}``. The
+    committed runs may come from another machine: sequential BP and ICM (:data:`PEERS_HERE`) are
+    rerun beside TRW-S, into ``comparison["same_machine"]``."""
     out = Path(out)
     budget = float(s.get("trws_budget") or TRWS_BUDGET[bool(full)])
     records = {}
@@ -347,6 +366,13 @@ def trws_experiment(s: dict, out, *, full: bool) -> dict:
 
         rec = ck.cached("trws_icm", compute)
         rec["dataset"] = dataset
+        if committed is not None:
+            # the committed Fig 2.3 runs may come from another machine: BP (sequential) and ICM,
+            # which reach MH's energy within seconds, are rerun here, beside TRW-S's record
+            target = committed["algorithms"]["mh_heat"]["final_energy"]
+            rec["comparison"]["same_machine"] = ck.cached(
+                "peers_here", lambda: _peers_here(make_problem(dataset, duration_s=s["duration"], seed=s["seed"]),
+                                                  target, s["seed"]))
         records[dataset] = rec
         prov = provenance(wall_time_s=time.perf_counter() - t0, seeds=[s["seed"]], settings={**s, "trws_budget": budget},
                           checkpoints=ck.summary(), compared_with=committed_path.name if committed else None)
