@@ -298,6 +298,12 @@ def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
     assert "it meets the 1,000 target on the wall clock; per CPU second times the 2 cores" in text
     assert "A2C is 2.0× faster here on the wall clock, and 600 against 400 env-steps per CPU second" in text
     assert "is also the trainer" in text
+    pairs = _bench(peer=4_000.0)
+    pairs["rows"].append({"metric": "ratio_interleaved_vizdoom", "value": 9.0, "min": 8.0, "max": 12.0,
+                          "repeats": 9, "cpu_ratio": 4.5, "target": 5.0, "unit": "x"})
+    assert ("Timed in 9 back-to-back pairs on the same core, so that both see the same load, navlit is 9.0× "
+            "ViZDoom on the wall clock (pairs 8.0–12.0×) and 4.5× per CPU second: it meets the 5× target on the "
+            "wall clock and misses it per CPU second.") in plots.bench_sentence(pairs, prov)
     slow = plots.bench_sentence(_bench(a2c=500.0, a3c=800.0), prov)
     assert "ViZDoom is not available: vizdoom is not installed" in slow
     assert "The ratio to the peers is not available: no peer measured." in slow

@@ -1131,8 +1131,9 @@ def _target(ok) -> str:
 
 def bench_sentence(bench: dict, prov: dict) -> str:
     """``bench.json`` in words: where and under which load it was measured, the env's frames/s
-    against its 20,000 target and the peers (5× the fastest), the training env-steps/s against
-    the 1,000 target, and A2C against A3C (which trainer is faster here, and which the book uses)."""
+    against its 20,000 target and the peers (5× the fastest; also the back-to-back pairs with
+    ViZDoom, which see the same load), the training env-steps/s against the 1,000 target, and A2C
+    against A3C (which trainer is faster here, and which the book uses)."""
     r = {row["metric"]: row for row in bench["rows"]}
     mach = prov.get("machine", {})
     loads = [row.get("load_avg_1m") for row in bench["rows"] if row.get("load_avg_1m") is not None]
@@ -1179,6 +1180,16 @@ def bench_sentence(bench: dict, prov: dict) -> str:
                      + (f" and {_target(cr >= tgt)} it per CPU second." if cr else "."))
     elif ratio:
         parts.append(f"The ratio to the peers is {ratio.get('status', 'not available')}.")
+    inter = r.get("ratio_interleaved_vizdoom", {})
+    if inter.get("value") is not None:
+        tgt, cr = inter.get("target", 5), inter.get("cpu_ratio")
+        parts.append(f"Timed in {inter.get('repeats')} back-to-back pairs on the same core, so that both see the "
+                     f"same load, navlit is {inter['value']:.1f}× ViZDoom on the wall clock (pairs "
+                     f"{inter['min']:.1f}–{inter['max']:.1f}×)" + (f" and {cr:.1f}× per CPU second" if cr else "")
+                     + f": it {_target(inter['value'] >= tgt)} the {tgt:.0f}× target on the wall clock"
+                     + (f" and {_target(cr >= tgt)} it per CPU second." if cr else "."))
+    elif inter:
+        parts.append(f"The back-to-back comparison with ViZDoom is {inter.get('status', 'not available')}.")
     tr = r.get("train_steps_per_s", {})
     t_tr = tr.get("target", 1_000)
     tr_cpu_ok = None if tr.get("cpu_rate") is None else tr["cpu_rate"] * (mach.get("cores") or 1) >= t_tr
