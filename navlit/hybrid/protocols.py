@@ -113,7 +113,7 @@ def _nav_rows(name: str) -> list[dict]:
     try:
         from ..results import read_result
 
-        data, _ = read_result("nav", name)
+        data, _ = read_result("nav", f"{name}.json")
     except Exception:  # noqa: BLE001 - no Chapter 5 results yet
         return []
     return [r for r in data.get("rows", []) if r.get("kind") == "trained" and r.get("run") in NAV_RUNS
