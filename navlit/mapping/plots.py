@@ -9,7 +9,7 @@ from ..results import table
 
 __all__ = ["STYLE", "draw_factor_graph", "plot_rays", "plot_energy", "plot_dd_steps", "plot_map",
            "plot_map_row", "load_maps", "accuracy_table", "tiny_example", "as_record", "energy_range", "plot_energy_gap", "bench_tables",
-           "TRWS_PEERS", "plot_trws", "trws_numbers", "trws_table", "glue_trws_numbers"]
+           "TRWS_PEERS", "plot_trws", "plot_trws_bounds", "trws_numbers", "trws_table", "glue_trws_numbers"]
 
 #: colour / line style per algorithm key (Okabe–Ito)
 STYLE = {
@@ -503,6 +503,26 @@ def plot_trws(ax, records: dict, trws_rec: dict, *, title: str | None = None, le
     ax.set_ylim(0.97 * lo / scale, 1.12 * hi / scale)
     if legend:
         ax.legend(fontsize=7, ncol=1)
+
+
+def plot_trws_bounds(ax, records: dict, trws_rec: dict, *, legend: bool = True, scale: float = 1e6,
+                     min_t: float = 1e-3):
+    """The dual bounds (best so far) of TRW-S and of the committed DD runs against CPU seconds, under
+    the lowest energy any of them or MH, BP, DD found (grey line): the gap each bound leaves."""
+    best = min([trws_rec["best_energy"]] + [records[k]["best_energy"] for k in TRWS_PEERS if k in records])
+    runs = [(trws_rec["trace"], "TRW-S", dict(color=viz.COLORS["black"], lw=2.0))]
+    runs += [(records[k]["trace"], records[k]["label"], dict(color=STYLE[k]["color"], ls=STYLE[k]["ls"], lw=1.4))
+             for k in ("dd", "dd_polyak", "dd_ls") if k in records]
+    for tr, label, style in runs:
+        t = np.maximum(np.asarray(tr["cpu_s"], float), min_t)
+        ax.plot(t, np.maximum.accumulate(np.asarray(tr["dual"], float)) / scale, label=f"{label}: dual bound",
+                **style)
+    ax.axhline(best / scale, color="0.5", lw=1.0, ls="--", label="lowest energy found")
+    ax.set_xscale("log")
+    ax.set_xlabel("CPU time (s)")
+    ax.set_ylabel(f"dual bound ($10^{{{int(np.log10(scale))}}}$ nats)")
+    if legend:
+        ax.legend(fontsize=7)
 
 
 def trws_numbers(traces: dict, trws_recs: dict) -> dict:
