@@ -581,7 +581,9 @@ def glue_trws_numbers(traces: dict, trws_recs: dict, titles: dict, provenances: 
 
     def names(pred):
         got = [titles[d] for d, v in n.items() if pred(v)]
-        return " and ".join(got) if got else "none of the data sets"
+        if not got:
+            return "none of the data sets"
+        return got[0] if len(got) == 1 else ", ".join(got[:-1]) + " and " + got[-1]
 
     glue("map_trws_reached", names(lambda v: v["reach_trws"] is not None))
     glue("map_trws_rounded_reached", names(lambda v: v["reach_rounded"] is not None))
