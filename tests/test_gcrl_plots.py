@@ -217,18 +217,18 @@ def test_committed_scaling_file_has_both_process_counts():
         assert summary["epoch_cpu_s"] > 0
 
 
-def test_scaling_summary_fits_cycles_when_two_lengths_were_timed():
+def test_scaling_summary_compares_process_counts_at_the_same_length():
     def row(p, cycles, cpu, wall):
         return {"task": "FetchPush", "processes": p, "n_epochs": 1, "n_cycles": cycles, "full_epoch_cycles": 50,
                 "cpu_s": cpu, "wall_s": wall}
 
     sc = {"rows": [row(1, 10, 50.0, 60.0), row(2, 10, 60.0, 40.0)]}
     s = plots.scaling_summary(sc, "FetchPush")
-    assert (s["cpu_ratio"], s["speedup"], s["cpu_per_cycle_2"]) == (1.2, 1.5, 6.0)
-    assert (s["epoch_cpu_from"], s["epoch_cpu_s"]) == ("upper bound", 300.0)
-    sc["rows"].append(row(2, 30, 140.0, 90.0))  # 4 CPU-s per cycle, 20 fixed
+    assert (s["cpu_ratio"], s["speedup"], s["cpu_per_cycle_1"], s["cpu_per_cycle_2"]) == (1.2, 1.5, 5.0, 6.0)
+    assert (s["epoch_cpu_cycles"], s["epoch_cpu_s"]) == (10, 300.0)
+    sc["rows"].append(row(2, 30, 210.0, 90.0))  # a longer 2-process run sets the epoch's rate
     s = plots.scaling_summary(sc, "FetchPush")
-    assert s["epoch_cpu_from"] == "fit"
-    assert (s["cycle_cpu_s"], s["fixed_cpu_s"], s["epoch_cpu_s"]) == pytest.approx((4.0, 20.0, 220.0))
+    assert s["cpu_ratio"] == 1.2 and s["cpu_per_cycle_by_length"] == {10: 6.0, 30: 7.0}
+    assert (s["epoch_cpu_cycles"], s["epoch_cpu_s"]) == (30, 350.0)
     with pytest.raises(ValueError, match="no 1- and 2-process rows"):
         plots.scaling_summary(sc, "FetchReach")

@@ -323,12 +323,10 @@ def scaling_summary(scaling: dict, task: str) -> dict:
     """For ``task`` in ``scaling.json``, from the shortest runs timed with both 1 and 2
     processes: ``cpu_ratio`` (CPU seconds with 2 processes over 1: the cost of splitting the
     work), ``speedup`` (wall seconds with 1 process over 2), CPU and wall seconds per cycle with 1
-    and 2 processes. With 2 processes timed at two or more epoch lengths, a straight line through
-    CPU seconds against cycles gives ``cycle_cpu_s`` (per cycle) and ``fixed_cpu_s`` (per epoch:
-    test rollouts, checkpoint, set-up), and ``epoch_cpu_s`` is the CPU time of a whole epoch of
-    ``full_epoch_cycles`` cycles (``epoch_cpu_from`` = "fit"); with one length, that run's CPU
-    per cycle times ``full_epoch_cycles`` (its fixed cost counted in every cycle: an upper bound,
-    ``epoch_cpu_from`` = "upper bound").
+    and 2 processes; ``cpu_per_cycle_by_length`` (2 processes, one-epoch runs: cycles timed ->
+    CPU seconds per cycle, test rollouts and set-up included), and ``epoch_cpu_s``, the CPU
+    seconds of an epoch of ``full_epoch_cycles`` cycles at the longest such run's rate
+    (``epoch_cpu_cycles``: its length).
 
     Used in the book's Chapter 6 Fetch page (the scaling note).
     """
@@ -338,18 +336,13 @@ def scaling_summary(scaling: dict, task: str) -> dict:
     if not both:
         raise ValueError(f"scaling.json holds no 1- and 2-process rows of {task!r} of the same length")
     one, two = (next(r for r in rows if r["processes"] == p and cyc(r) == both[0]) for p in (1, 2))
-    out = {"cpu_ratio": two["cpu_s"] / one["cpu_s"], "speedup": one["wall_s"] / two["wall_s"],
-           "cpu_per_cycle_1": one["cpu_s"] / both[0], "cpu_per_cycle_2": two["cpu_s"] / both[0],
-           "wall_per_cycle_1": one["wall_s"] / both[0], "wall_per_cycle_2": two["wall_s"] / both[0],
-           "full_epoch_cycles": two["full_epoch_cycles"]}
-    twos = [r for r in rows if r["processes"] == 2 and r["n_epochs"] == 1]
-    if len({cyc(r) for r in twos}) >= 2:
-        slope, fixed = np.polyfit([cyc(r) for r in twos], [r["cpu_s"] for r in twos], 1)
-        out.update(cycle_cpu_s=float(slope), fixed_cpu_s=float(fixed), epoch_cpu_from="fit",
-                   epoch_cpu_s=float(fixed + slope * out["full_epoch_cycles"]))
-    else:
-        out.update(epoch_cpu_s=out["cpu_per_cycle_2"] * out["full_epoch_cycles"], epoch_cpu_from="upper bound")
-    return out
+    by_len = {cyc(r): r["cpu_s"] / cyc(r) for r in rows if r["processes"] == 2 and r["n_epochs"] == 1}
+    longest = max(by_len)
+    return {"cpu_ratio": two["cpu_s"] / one["cpu_s"], "speedup": one["wall_s"] / two["wall_s"],
+            "cpu_per_cycle_1": one["cpu_s"] / both[0], "cpu_per_cycle_2": two["cpu_s"] / both[0],
+            "wall_per_cycle_1": one["wall_s"] / both[0], "wall_per_cycle_2": two["wall_s"] / both[0],
+            "full_epoch_cycles": two["full_epoch_cycles"], "cpu_per_cycle_by_length": by_len,
+            "epoch_cpu_cycles": longest, "epoch_cpu_s": by_len[longest] * two["full_epoch_cycles"]}
 
 
 def epoch_wall(results: list[dict]) -> float:
