@@ -222,6 +222,18 @@ def trws(graph, model, *, max_iters: int = 100, cpu_budget_s: float | None = Non
         (the bound ``Phi``: ``dual <= E(x)`` for every map ``x``). ``info`` holds ``best_dual``,
         ``gap`` (best energy minus best dual), ``iterations`` (passes) and ``beliefs``.
 
+    Examples
+    --------
+    Two rays that disagree about cell 2 (the first ends there, the second passes it): the bound
+    meets the best map's energy, which certifies that map optimal.
+
+    >>> from navlit import mapping
+    >>> from navlit.mapping.trws import trws
+    >>> g = mapping.graph_from_cell_lists([[0, 1, 2], [2, 3]], (1, 4))
+    >>> res = trws(g, mapping.PiecewiseConstant())
+    >>> res.info["best_dual"], res.best_energy, res.x.astype(int).tolist()
+    (900.0, 900.0, [[0, 0, 0, 1]])
+
     Used in §2.8, the Fig 2.3 counterpart (book/mapping/experiments).
     """
     graph, tables = _check(graph, model, max_iters, cpu_budget_s, tol)
