@@ -346,6 +346,26 @@ def test_fast_and_checked_paths_agree(rng):
         assert isinstance(x, M.Candidate) and x.error == pytest.approx(y.error, abs=1e-12)
 
 
+@pytest.mark.parametrize("n_q,n_p", [(2, 1), (1, 2), (2, 2), (3, 0), (0, 3), (3, 1)])
+def test_single_call_equals_the_batch_exactly(n_q, n_p):
+    """The one-call kernel (count, fallback and ambiguity packed into its return value) gives
+    bit-identical candidates, ambiguity and fallback to solve_batch (robots 0.3-1 m apart); a
+    Fortran-ordered K takes the same path with the same answer."""
+    rng = np.random.default_rng(11)
+    r = random_rigs(rng, 30, n_q, n_p, distance=(0.3, 1.0))
+    sol = M.solve_batch(r["pts_q"], r["pts_p"], r["uv_p"], r["uv_q"], r["K_p"], r["K_q"])
+    for i in range(30):
+        c = M.solve(r["pts_q"][i], r["pts_p"][i], r["uv_p"][i], r["uv_q"][i], r["K_p"], r["K_q"])
+        assert len(c) == sol.count[i] and c.ambiguity == sol.ambiguity[i]
+        assert c.fallback == M.solver.FALLBACKS[sol.fallback[i]]
+        for j, x in enumerate(c):
+            assert type(x) is M.Candidate and type(x.error) is float and x.R.shape == (3, 3) and x.t.shape == (3,)
+            assert np.array_equal(x.R, sol.R[i, j]) and np.array_equal(x.t, sol.t[i, j]) and x.error == sol.error[i, j]
+    K_f = np.asfortranarray(r["K_p"])
+    d = M.solve(r["pts_q"][0], r["pts_p"][0], r["uv_p"][0], r["uv_q"][0], K_f, r["K_q"])
+    assert [x.error for x in d] == list(sol.error[0, :sol.count[0]])
+
+
 def test_reprojection_error_is_zero_at_truth_and_infinite_behind(rng):
     rig = M.random_rig(rng, 2, 2)
     assert M.reprojection_error(rig.R, rig.t, *rig.args) < 1e-16

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from itertools import repeat
 from typing import NamedTuple
 
 import numba
@@ -114,11 +115,13 @@ class Candidates(list):
     @property
     def condition(self) -> float:
         if self._condition is None:
-            self._condition = pose_sensitivity(self[0].R, self[0].t, *self._args) if self else np.inf
+            a = self._args
+            self._condition = pose_sensitivity(self[0].R, self[0].t, a[0], a[1], a[4], a[5]) if self else np.inf
         return self._condition
 
 
 def _candidates(items, fallback, n_markers, args):
+    """Candidates from the list ``items`` (sorted); ``args``: the six checked arguments of solve."""
     out = Candidates(items)
     out.fallback = fallback
     if items:
@@ -721,13 +724,24 @@ def _k_ok(K):
     return fx > 0 and fy > 0 and min(fx, fy) >= 1e-6 * max(1.0, abs(K[0, 2]), abs(K[1, 2]))
 
 
+#: the single kernel's return value packs (count, fallback, ambiguity) into one integer (one
+#: boxed int instead of a tuple): count | fallback << 8 | ambiguity << 16
+_PACK_FB, _PACK_AMB = 8, 16
+
+
 @numba.njit(cache=True)
-def _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout, tout, eout, fallback):
-    """One problem from its 2-D arrays with the checks of the public wrapper compiled in: returns
-    the count, −9 when an input is non-finite or a K is not one the fast path takes (the wrapper
-    then validates in Python and says why), or −code as :func:`_solve_batch_kernel`."""
+def _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout, tout, eout):
+    """One problem from its 2-D arrays with the checks of the public wrapper compiled in. Fills
+    ``Rout`` (M, 3, 3), ``tout`` (M, 3), ``eout`` (M,) and returns count | fallback << 8 |
+    ambiguity << 16 (see :class:`Candidates`); −9 when the shapes do not match, an input is
+    non-finite or a K is not one the fast path takes (the wrapper then validates in Python and
+    says why), or −code as :func:`_solve_batch_kernel`."""
     n_q, n_p = pts_q.shape[0], pts_p.shape[0]
     n = n_q + n_p
+    if (pts_q.shape[1] != 3 or pts_p.shape[1] != 3 or uv_p.shape[0] != n_q or uv_p.shape[1] != 2
+            or uv_q.shape[0] != n_p or uv_q.shape[1] != 2 or Kp.shape[0] != 3 or Kp.shape[1] != 3
+            or Kq.shape[0] != 3 or Kq.shape[1] != 3):
+        return -9
     if not (_k_ok(Kp) and _k_ok(Kq)):
         return -9
     for m in range(n_q):
@@ -747,6 +761,7 @@ def _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout
     uv = np.empty((n, 2))
     W = np.empty((ROOT_ROWS, 10))
     ranges = np.empty((MAX_ROOTS, 4))
+    fallback = np.empty(1, dtype=np.int8)
     Kpi = (Kp[0, 0], Kp[0, 1], Kp[0, 2], Kp[1, 1], Kp[1, 2])
     Kqi = (Kq[0, 0], Kq[0, 1], Kq[0, 2], Kq[1, 1], Kq[1, 2])
     for m in range(n_q):
@@ -755,7 +770,16 @@ def _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, Kp, Kq, tri, use_filter, Rout
     for m in range(n_p):
         if not _gather(kk, bb, uv, n_q + m, pts_p[m, 0], pts_p[m, 1], pts_p[m, 2], uv_q[m, 0], uv_q[m, 1], Kqi):
             return -6
-    return _problem(kk, bb, uv, n_q, tri, Kpi, Kqi, use_filter, Rout, tout, eout, 0, W, ranges, fallback)
+    M = eout.shape[0]
+    k = _problem(kk, bb, uv, n_q, tri, Kpi, Kqi, use_filter, Rout.reshape((1, M, 3, 3)), tout.reshape((1, M, 3)),
+                 eout.reshape((1, M)), 0, W, ranges, fallback)
+    if k <= 0:
+        return k
+    lim = eout[0] + n * AMBIGUITY_PX ** 2
+    amb = 0
+    for j in range(k):
+        amb += eout[j] <= lim
+    return k | (np.int64(fallback[0]) << _PACK_FB) | (amb << _PACK_AMB)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -930,13 +954,12 @@ def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refin
     Used in §3.3.2–3.3.4 (book/mutloc/index) and every experiment of
     book/mutloc/experiments.
     """
-    if method not in ("auto", "triples", "essential"):
+    if method not in _METHODS:
         raise ValueError(f"method must be 'auto', 'triples' or 'essential', got {method!r}")
-    fast = _solve_fast(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method)
-    if fast is not None:
-        cands, args = fast
-    else:
-        cands, args = _solve_checked(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method)
+    cands = _solve_fast(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method)
+    if cands is None:
+        cands = _solve_checked(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method)
+    args = cands._args
     if not cands:
         n_q, n_p = len(args[0]), len(args[1])
         raise NoValidRootError(f"no real root puts every marker in front of its camera, with or without the "
@@ -944,19 +967,26 @@ def solve(pts_q, pts_p, uv_p, uv_q, K_p, K_q, *, root_filter: bool = True, refin
     if refine:
         top = [_refine(c, *args) for c in cands[:3]]
         cands = _candidates(sorted(top, key=lambda c: c.error) + cands[3:], cands.fallback,
-                            len(args[0]) + len(args[1]), (args[0], args[1], args[4], args[5]))
+                            len(args[0]) + len(args[1]), args)
     return cands
 
 
-_CACHE_SINGLE: dict = {}
+_METHODS = frozenset(("auto", "triples", "essential"))
+_CACHE_SINGLE: dict = {}   # (n_q, n_p) -> (triples, number of candidate slots, five or more markers)
 _F8 = np.dtype(np.float64)
+_ND = np.ndarray
+_new_tuple = tuple.__new__   # a Candidate from its fields without NamedTuple's Python-level __new__
 
 
 def _solve_fast(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method):
-    """The triples of one problem with the input checks compiled in (:func:`_solve_single_kernel`);
-    None when the input needs the full Python checks (other shapes, non-finite values, a K to
-    normalise, five or more markers with the essential form)."""
-    nd, f8 = np.ndarray, _F8     # float arrays pass as they are (np.asarray costs ~0.15 µs each)
+    """:class:`Candidates` of one problem from the triples, with the input checks compiled in
+    (:func:`_solve_single_kernel`); None when the input needs the full Python checks (other
+    shapes, non-finite values, a K to normalise, five or more markers with the essential form).
+
+    Written for the cost of one call (profiled): float64 arrays pass untouched (np.asarray costs
+    ~0.15 µs each), the shapes are checked in the kernel, which packs count, fallback and
+    ambiguity into its return value, and the candidates are built by C-level calls."""
+    nd, f8 = _ND, _F8
     if not (type(pts_q) is nd and pts_q.dtype is f8):
         pts_q = np.asarray(pts_q, dtype=float)
     if not (type(pts_p) is nd and pts_p.dtype is f8):
@@ -969,36 +999,39 @@ def _solve_fast(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method):
         K_p = np.asarray(K_p, dtype=float)
     if not (type(K_q) is nd and K_q.dtype is f8):
         K_q = np.asarray(K_q, dtype=float)
-    sq, sp = pts_q.shape, pts_p.shape
-    if len(sq) != 2 or len(sp) != 2:
+    # 2-D everywhere (the kernel is compiled for that only; it checks the lengths)
+    if pts_q.ndim != 2 or pts_p.ndim != 2 or uv_p.ndim != 2 or uv_q.ndim != 2 or K_p.ndim != 2 or K_q.ndim != 2:
         return None
-    n_q, n_p = sq[0], sp[0]
-    if (sq[1] != 3 or sp[1] != 3 or uv_p.shape != (n_q, 2) or uv_q.shape != (n_p, 2) or K_p.shape != (3, 3)
-            or K_q.shape != (3, 3) or n_q + n_p < 3 or method == "essential" or (n_q + n_p >= 5 and method != "triples")):
-        return None
-    key = (n_q, n_p)
+    key = (len(pts_q), len(pts_p))
     work = _CACHE_SINGLE.get(key)
     if work is None:
+        n_q, n_p = key
+        if n_q + n_p < 3:
+            return None
         tri = triples(n_q, n_p)
-        work = _CACHE_SINGLE[key] = (tri, MAX_ROOTS * len(tri))
-    tri, M = work
-    R = np.empty((1, M, 3, 3))
-    t = np.empty((1, M, 3))
-    err = np.empty((1, M))
-    fb = np.empty(1, dtype=np.int8)
-    k = _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, tri, bool(root_filter), R, t, err, fb)
-    if k == -9:
-        return None          # the full checks say what is wrong (or normalise K)
-    if k < 0:
-        raise _bad_problem(-k, uv_p, uv_q, K_p, K_q)
-    R, t = R[0], t[0]
-    items = [Candidate(R[i], t[i], float(err[0, i])) for i in range(k)]
-    return _candidates(items, FALLBACKS[fb[0]], n_q + n_p, (pts_q, pts_p, K_p, K_q)), \
-        (pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+        work = _CACHE_SINGLE[key] = (tri, MAX_ROOTS * len(tri), n_q + n_p >= 5)
+    tri, M, five = work
+    if five and method != "triples" or method == "essential":
+        return None
+    R = np.empty((M, 3, 3))
+    t = np.empty((M, 3))
+    err = np.empty(M)
+    code = _solve_single_kernel(pts_q, pts_p, uv_p, uv_q, K_p, K_q, tri, bool(root_filter), R, t, err)
+    if code < 0:
+        if code == -9:
+            return None      # the full checks say what is wrong (or normalise K)
+        raise _bad_problem(-code, uv_p, uv_q, K_p, K_q)
+    k = code & 255
+    out = Candidates(map(_new_tuple, repeat(Candidate, k), zip(R, t, err.tolist())))
+    out.fallback = FALLBACKS[(code >> _PACK_FB) & 255]
+    out.ambiguity = code >> _PACK_AMB
+    out._args = (pts_q, pts_p, uv_p, uv_q, K_p, K_q)
+    out._condition = None
+    return out
 
 
 def _solve_checked(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method):
-    """:func:`solve`'s candidates after the full Python checks (every path)."""
+    """:func:`solve`'s :class:`Candidates` after the full Python checks (every path)."""
     from .essential import merge_candidates, solve_essential
 
     pts_q, pts_p, uv_p, uv_q, K_p, K_q = _validate(pts_q, pts_p, uv_p, uv_q, K_p, K_q, batch=False)
@@ -1024,7 +1057,7 @@ def _solve_checked(pts_q, pts_p, uv_p, uv_q, K_p, K_q, root_filter, method):
             cands = merge_candidates(cands + from_triples(), scale)
             if ess:
                 fallback[0] = 0     # the essential form needs no root filter
-    return _candidates(cands, FALLBACKS[fallback[0]], n_q + n_p, (pts_q, pts_p, K_p, K_q)), args
+    return _candidates(cands, FALLBACKS[fallback[0]], n_q + n_p, args)
 
 
 @dataclass(frozen=True)
