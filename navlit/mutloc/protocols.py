@@ -397,6 +397,9 @@ def _peer_stability(solve_one, r, n) -> dict:
 #: a peer agrees with navlit on a problem when the candidates closest to each other differ by at
 #: most this much (max abs difference of R and t) and every output of the peer is finite
 AGREE_TOL = 1e-6
+#: one-problem calls per clock reading in the single-call rows of :func:`benchmark`
+SINGLE_BLOCK = 100
+
 #: the share of the timed problems a peer must agree on before a speed ratio against it is printed
 AGREE_MIN = 0.99
 
@@ -451,6 +454,9 @@ def benchmark(quick: bool = False) -> list[dict]:
     :func:`navlit.results.timer` with ``clock="cpu"``), which other processes do not inflate;
     each is the median of three repeats after a warm-up call (compilation, caches), with the
     repeats' min and max; the wall-clock equivalents are reported beside them (``*_wall``).
+    Single calls are timed :data:`SINGLE_BLOCK` at a time (still one problem per call, each
+    through the same ``lambda i: f(*args[i])`` for navlit and the peers): reading the thread
+    clock costs ~1 µs here, which timing every call alone added to every single-call row.
 
     Stability: the rotation error (eq 3.31, radians) of the candidate closest to the truth; a
     *failure* is an instance where no candidate is within 1e-6 of the truth.
@@ -478,18 +484,24 @@ def benchmark(quick: bool = False) -> list[dict]:
     r21 = random_rigs(rng, n_time, 2, 1)
     r22 = random_rigs(rng, n_time, 2, 2)
     it = [0]
+    single_mode = f"one call from Python ({SINGLE_BLOCK} calls per clock reading)"
+
+    def singles(raw):
+        """SINGLE_BLOCK consecutive one-problem calls ``raw(i)``, cycling through the problems."""
+        def block():
+            i0 = it[0] if it[0] + SINGLE_BLOCK <= n_time else 0
+            it[0] = i0 + SINGLE_BLOCK
+            for i in range(i0, i0 + SINGLE_BLOCK):
+                raw(i)
+        return block
 
     def one(r):
         # every call's arguments made beforehand (for the peers too): the timed part is the call
         calls = [_args(r, i) for i in range(n_time)]
+        return singles(lambda i: solve(*calls[i]))
 
-        def call():
-            i = it[0] = (it[0] + 1) % n_time
-            solve(*calls[i])
-        return call
-
-    timed(one(r21), 1, "navlit_single_us_per_solve", split="2-1", mode="solve(), one call from Python")
-    timed(one(r22), 1, "navlit_single_2_2_us_per_solve", split="2-2", mode="solve(), one call from Python")
+    timed(one(r21), SINGLE_BLOCK, "navlit_single_us_per_solve", split="2-1", mode="solve(), " + single_mode)
+    timed(one(r22), SINGLE_BLOCK, "navlit_single_2_2_us_per_solve", split="2-2", mode="solve(), " + single_mode)
     timed(lambda: solve_batch(*_args(r21)), n_time, "navlit_batch_us_per_solve", split="2-1",
           mode=f"solve_batch over {n_time} problems")
     timed(lambda: solve_batch(*_args(r22)), n_time, "navlit_batch_2_2_us_per_solve", split="2-2",
@@ -505,8 +517,8 @@ def benchmark(quick: bool = False) -> list[dict]:
     bear = bearings(img, K)
     sol30 = solve_batch(*_args(r30))
     check = np.arange(n_check)
-    t_nav_single = timed(one(r30), 1, "navlit_single_p3p_us_per_solve", split="3-0",
-                         mode="solve(), one call from Python")
+    t_nav_single = timed(one(r30), SINGLE_BLOCK, "navlit_single_p3p_us_per_solve", split="3-0",
+                         mode="solve(), " + single_mode)
     t_nav_batch = timed(lambda: solve_batch(*_args(r30)), n_time, "navlit_batch_p3p_us_per_solve", split="3-0",
                         mode=f"solve_batch over {n_time} problems")
 
@@ -537,15 +549,12 @@ def benchmark(quick: bool = False) -> list[dict]:
         rows.append({"metric": f"{name}_agreement", "value": agree, "unit": "fraction", "peer": label,
                      "instances": n_check, "note": f"finite, a candidate within {AGREE_TOL:g} of navlit's"})
 
-        def peer_single(raw=raw):
-            i = it[0] = (it[0] + 1) % n_time
-            raw(i)
-
         def peer_loop(raw=raw):
             for i in range(n_time):
                 raw(i)
 
-        ts = timed(peer_single, 1, f"{name}_single_us_per_solve", split="3-0", peer=label, mode="one call")
+        ts = timed(singles(raw), SINGLE_BLOCK, f"{name}_single_us_per_solve", split="3-0", peer=label,
+                   mode=single_mode)
         tb = timed(peer_loop, n_time, f"{name}_batch_us_per_solve", split="3-0", peer=label,
                    mode=f"looped over the same {n_time} problems in this process")
         ok = agree >= AGREE_MIN
