@@ -31,7 +31,8 @@ from tqdm import tqdm
 
 from ..occlusion import scenes as S
 from ..occlusion.localization import EnergyConfig
-from ..occlusion.protocols import (ASSOC_METHODS, LBFGS_OPTIONS, LOC_METHODS, SUBSETS,  # noqa: F401
+from ..occlusion.association_ransac import RAS_DEFAULTS
+from ..occlusion.protocols import (ASSOC_METHODS, GIVEN_NOISE, THESIS_GIVEN_ERROR, LBFGS_OPTIONS, given_errors, LOC_METHODS, SUBSETS,  # noqa: F401
                                    associate_pair, association_sequence, checkpoint, localization_sequence,
                                    subset_masks, summarise_association, summarise_localization)
 from ..results import provenance, write_result
@@ -47,6 +48,9 @@ def add_arguments(p) -> None:
     p.add_argument("--max-iter", type=int, default=60, help="L-BFGS iterations per window (default 60)")
     p.add_argument("--part", choices=("all", "association", "localization"), default="all",
                    help="which part to run (default all)")
+    p.add_argument("--given", choices=("both", *GIVEN_NOISE), default="both",
+                   help="errors of the given cars for the association: navlit (association.json), detector "
+                        "(the thesis' detector error, association_detector.json) or both (default)")
 
 
 def run(args) -> None:
@@ -58,19 +62,25 @@ def run(args) -> None:
     args.mh_windows = args.mh_windows if args.mh_windows is not None else (3 if args.full else 0)
     seeds = S.test_set_seeds(n_seq, base=4000 + args.seed)  # --seed 0: the test set
     settings = {k: getattr(args, k) for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter", "max_iter")}
-    ck = checkpoint(settings, reuse_stale=args.reuse_stale)
     ck_loc = checkpoint(settings, "localization", reuse_stale=args.reuse_stale)
     common = {"sequences": n_seq, "frames": args.frames, "synthetic": True,
               "note": "synthetic KITTI-like sequences from navlit.occlusion.scenes; KITTI raw is not used"}
-    if args.part in ("all", "association"):
-        t0 = time.perf_counter()
-        per_seq = [ck.cached(f"assoc_{s}", lambda s=s: association_sequence(s, args.frames, args.pair_step))
-                   for s in tqdm(seeds, desc="association")]
-        wall = time.perf_counter() - t0
+    givens = tuple(GIVEN_NOISE) if args.given == "both" else (args.given,)
+    for given in (givens if args.part in ("all", "association") else ()):
+        ck = checkpoint({**settings, "given": given}, reuse_stale=args.reuse_stale)
+        t0, c0 = time.perf_counter(), time.process_time()
+        per_seq = [ck.cached(f"assoc_{s}", lambda s=s: association_sequence(s, args.frames, args.pair_step,
+                                                                             given=given))
+                   for s in tqdm(seeds, desc=f"association ({given})")]
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         data = {**common, "pair_step": args.pair_step, "subsets": SUBSETS, "methods": ASSOC_METHODS,
+                "given": given, "given_noise": GIVEN_NOISE[given], "ras": RAS_DEFAULTS,
+                "given_error_test": given_errors(seeds, given, args.frames, args.pair_step),
+                "thesis_given_error": THESIS_GIVEN_ERROR,
                 "table": summarise_association(per_seq), "per_sequence": per_seq}
-        path = write_result(args.out / "association.json", data,
-                            provenance(wall_time_s=wall, seeds=seeds, checkpoints=ck.summary()))
+        name = "association.json" if given == "navlit" else f"association_{given}.json"
+        path = write_result(args.out / name, data,
+                            provenance(wall_time_s=wall, cpu_time_s=cpu, seeds=seeds, checkpoints=ck.summary()))
         for m in ASSOC_METHODS:
             print(f"{m:16s}", "  ".join(f"{s}: {100 * (np.nan if data['table'][m]['hard'][s] is None else data['table'][m]['hard'][s]):5.1f}" for s in SUBSETS))
         print(f"wrote {path} ({wall:.0f} s)")

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 from scipy import linalg, optimize
+from scipy.sparse import linalg as sparse_linalg
 from scipy.cluster.vq import kmeans2
 
 from . import geometry as G
@@ -314,7 +315,10 @@ def spectral_clustering(W, n_clusters: int, seed: int = 0) -> np.ndarray:
     d = W.sum(axis=1)
     Dm = 1.0 / np.sqrt(np.maximum(d, 1e-12))
     L = Dm[:, None] * W * Dm[None, :]
-    _, vec = linalg.eigh(L, subset_by_index=[M - k, M - 1])
+    if M > 400:  # Lanczos on the top k eigenvectors: the dense solver takes seconds on 1,500 tracks
+        _, vec = sparse_linalg.eigsh(L, k=k, which="LA", v0=np.sqrt(np.maximum(d, 1e-12)), tol=1e-8)
+    else:
+        _, vec = linalg.eigh(L, subset_by_index=[M - k, M - 1])
     Y = vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-12)
     rng = np.random.default_rng(seed)
     best, best_cost = None, np.inf

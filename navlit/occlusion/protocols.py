@@ -17,12 +17,26 @@ import numpy as np
 from .. import config
 from ..results import Checkpoint, timer
 from . import association as A
+from . import association_ransac as AR
 from . import geometry as G
 from . import localization as Lz
 from . import scenes as S
 
 SUBSETS = ("Dynamic & occluded", "Occluded", "Dynamic", "All")
-ASSOC_METHODS = ("Ours", "Ours (exact T)", "Ours (no T)", "BBox", "BM", "RAS", "Cuboids", "Oracle")
+ASSOC_METHODS = ("Ours", "Ours (exact T)", "Ours (no T)", "BBox", "BM", "RAS", "RAS (2 frames)", "Cuboids", "Oracle")
+#: errors of the "given" 3D cars (:func:`navlit.occlusion.scenes.given_objects`'s arguments) per setting:
+#: ``"navlit"`` — small errors (3 % of the distance in depth); ``"detector"`` — the thesis' detector
+#: error: its given cars come from [129], whose estimates are off by 5.61 m in translation and 3.23 m
+#: in dimensions per car (Table 4.3, "Initialization by [129]", occluded tracks; cars at ~20 m, §4.5.2).
+#: The detector setting scales the navlit errors (depth and lateral by 8.3, dimensions by 22) until the
+#: mean error of the given cars on validation sequences 100–107 is about those two numbers
+#: (:func:`given_errors`: 5.7 m and 3.2 m; yaw and velocity errors unchanged, the thesis gives none).
+GIVEN_NOISE = {
+    "navlit": {"depth_rel": 0.03, "lateral": 0.15, "dims_sd": 0.12, "yaw_sd": 0.05, "vel_sd": 0.4},
+    "detector": {"depth_rel": 0.25, "lateral": 1.25, "dims_sd": 2.6, "yaw_sd": 0.05, "vel_sd": 0.4},
+}
+#: the thesis' errors of its given cars (Table 4.3, "Initialization by [129]"), metres per car
+THESIS_GIVEN_ERROR = {"t": 5.61, "dim": 3.23}
 LOC_METHODS = ("Point cloud fitting", "Initialization", *Lz.TERMS)
 #: L-BFGS on ln E: the same minimisers as E, better conditioned while 1/S' of eq (4.19) spans orders of
 #: magnitude; in the units of MH's proposals (``Layout.scales``: metres, radians, log-dimensions). Unscaled,
@@ -46,10 +60,65 @@ def subset_masks(pair) -> dict:
             "Dynamic": pair.dynamic, "All": every}
 
 
-def associate_pair(scene, tracks, renders, t, rng, methods=ASSOC_METHODS, bm_frames: int = 5):
+def given_for_pair(scene, t, det, rng, given: str = "navlit"):
+    """The given cars of the pair (t-1, t) in setting ``given`` (:data:`GIVEN_NOISE`): the
+    :class:`~navlit.occlusion.scenes.GivenObjects` and the mask of those wholly in front of the camera."""
+    if given not in GIVEN_NOISE:
+        raise ValueError(f"given must be one of {sorted(GIVEN_NOISE)}, got {given!r}")
+    go = S.given_objects(scene, t, det.car, rng, **GIVEN_NOISE[given])
+    ok = go.pos_prev[:, 2] - np.sqrt(go.covs[:, 2, 2]) > 0.3  # ellipsoid wholly in front of the camera
+    return go, ok
+
+
+def given_errors(seeds, given: str = "navlit", n_frames: int = 12, pair_step: int = 2, seed: int = 0) -> dict:
+    """Mean error per given car of setting ``given`` over the frame pairs of ``seeds`` that the
+    association uses (every detected car at t-1): translation ``t`` (m, centre at t-1) and
+    dimensions ``dim`` (m, norm of the (l, w, h) difference), as Table 4.3 measures them; ``n`` cars.
+
+    Parameters
+    ----------
+    seeds : iterable of int
+        Sequences (:func:`~navlit.occlusion.scenes.make_road_scene`).
+    given : str
+        A key of :data:`GIVEN_NOISE`.
+    n_frames, pair_step : int
+        As in :func:`association_sequence`.
+    seed : int
+        Seed of the errors' random stream.
+
+    Returns
+    -------
+    dict
+        ``{"t": float, "dim": float, "n": int}``.
+    """
+    if given not in GIVEN_NOISE:
+        raise ValueError(f"given must be one of {sorted(GIVEN_NOISE)}, got {given!r}")
+    rng = np.random.default_rng(seed)
+    te, de = [], []
+    for s in seeds:
+        scene = S.make_road_scene(int(s), n_frames=n_frames)
+        for t in range(1, scene.n_frames, pair_step):
+            labels = S.car_labels(*S.render(scene, t - 1)[1:])
+            det = S.detect(scene, t - 1, labels)
+            if len(det.car) == 0:
+                continue
+            go = S.given_objects(scene, t, det.car, rng, **GIVEN_NOISE[given])
+            p0, _ = S.cars_in_camera(scene, t - 1)
+            te.append(np.linalg.norm(go.pos_prev - p0[det.car], axis=1))
+            de.append(np.linalg.norm(go.dims - scene.car_dims[det.car], axis=1))
+    if not te:
+        raise ValueError("no detected car in these sequences")
+    te, de = np.concatenate(te), np.concatenate(de)
+    return {"t": float(te.mean()), "dim": float(de.mean()), "n": int(len(te))}
+
+
+def associate_pair(scene, tracks, renders, t, rng, methods=ASSOC_METHODS, bm_frames: int = 5,
+                   given: str = "navlit", ras_options=None):
     """All methods on the frame pair (t-1, t). Returns (pair, truth relative to the given cars,
     {method: (predicted car index or -1 per point, probabilities of the true hypothesis or None)}),
-    or None when no car is detected at t-1.
+    or None when no car is detected at t-1. ``given`` picks the errors of the given cars
+    (:data:`GIVEN_NOISE`); ``ras_options`` override :data:`~navlit.occlusion.association_ransac.RAS_DEFAULTS`.
+    The random stream does not depend on ``methods``.
 
     Used in §4.4.1 and Fig 4.6 (book/occlusion/association).
     """
@@ -57,12 +126,12 @@ def associate_pair(scene, tracks, renders, t, rng, methods=ASSOC_METHODS, bm_fra
     det = S.detect(scene, t - 1, S.car_labels(*renders[t - 1][1:]))
     if len(det.car) == 0 or len(pair.label) == 0:
         return None
-    go = S.given_objects(scene, t, det.car, rng)
+    go, ok = given_for_pair(scene, t, det, rng, given)
     covs = go.covs
-    ok = go.pos_prev[:, 2] - np.sqrt(covs[:, 2, 2]) > 0.3  # ellipsoid wholly in front of the camera
     cars = det.car[ok]
     if len(cars) == 0:
         return None
+    bm_seed, ras_seed = int(rng.integers(1 << 30)), int(rng.integers(1 << 30))  # drawn whatever the methods
     truth = np.where(np.isin(pair.label, cars), pair.label, -1)
     R, tv = go.motions()
     out = {}
@@ -80,14 +149,16 @@ def associate_pair(scene, tracks, renders, t, rng, methods=ASSOC_METHODS, bm_fra
             out[name] = (to_car(A.assign(P)), P[np.arange(len(P)), true_col])
     if "BBox" in methods:
         out["BBox"] = (to_car(A.bbox_baseline(pair.prev, det.box[ok], np.linalg.norm(go.pos_prev[ok], axis=1))), None)
-    if "BM" in methods:
-        frames = np.arange(max(0, t - bm_frames + 1), t + 1)
+    frames = np.arange(max(0, t - bm_frames + 1), t + 1)
+    if "BM" in methods or "RAS" in methods:
         uv, valid = S.track_window(tracks, pair.track, frames)
-        out["BM"] = (A.motion_segmentation_baseline(uv, valid, len(cars) + 1, truth, seed=int(rng.integers(1 << 30))),
-                     None)
-    if "RAS" in methods:
-        out["RAS"] = (A.ransac_baseline(pair.prev, pair.cur, len(cars) + 1, truth, seed=int(rng.integers(1 << 30))),
-                      None)
+    if "BM" in methods:
+        out["BM"] = (A.motion_segmentation_baseline(uv, valid, len(cars) + 1, truth, seed=bm_seed), None)
+    if "RAS" in methods:  # the same window of frames as BM
+        out["RAS"] = (AR.multiframe_ransac_baseline(uv, valid, scene.K, len(cars) + 1, truth, seed=ras_seed,
+                                                    **(ras_options or {})), None)
+    if "RAS (2 frames)" in methods:  # the two-frame stand-in of earlier versions
+        out["RAS (2 frames)"] = (A.ransac_baseline(pair.prev, pair.cur, len(cars) + 1, truth, seed=ras_seed), None)
     if "Cuboids" in methods:
         out["Cuboids"] = (to_car(A.cuboid_baseline(pair.prev, scene.K, go.pos_prev[ok], go.dims[ok], go.yaw_prev[ok],
                                                    scene.size)), None)
@@ -101,8 +172,10 @@ def associate_pair(scene, tracks, renders, t, rng, methods=ASSOC_METHODS, bm_fra
     return pair, truth, out
 
 
-def association_sequence(seed: int, n_frames: int, pair_step: int, methods=ASSOC_METHODS) -> dict:
-    """Pooled errors of every method on every subset for one sequence.
+def association_sequence(seed: int, n_frames: int, pair_step: int, methods=ASSOC_METHODS, given: str = "navlit",
+                         ras_options=None) -> dict:
+    """Pooled errors of every method on every subset for one sequence, with the given cars of
+    setting ``given`` (:data:`GIVEN_NOISE`).
 
     Used in §4.4.1, Table 4.2 and Fig 4.5 (book/occlusion/association).
     """
@@ -112,7 +185,7 @@ def association_sequence(seed: int, n_frames: int, pair_step: int, methods=ASSOC
     rng = np.random.default_rng(seed + 17)
     acc = {m: {s: [0.0, 0.0, 0] for s in SUBSETS} for m in methods}  # hard errors, soft errors, points
     for t in range(1, scene.n_frames, pair_step):
-        res = associate_pair(scene, tracks, renders, t, rng, methods)
+        res = associate_pair(scene, tracks, renders, t, rng, methods, given=given, ras_options=ras_options)
         if res is None:
             continue
         pair, truth, out = res
@@ -219,12 +292,15 @@ CODE = ("navlit.occlusion.protocols",)
 
 def checkpoint(settings: dict, part: str = "association", root=None, *, reuse_stale: bool = False) -> Checkpoint:
     """The checkpoint folder of one part for ``settings`` (frames, pair_step, window, mh_windows,
-    mh_iter, max_iter): ``<root>/<tag>`` (``root`` default :data:`CHECKPOINTS`), the tag a hash of
+    mh_iter, max_iter; for the association also ``given``, a key of :data:`GIVEN_NOISE`): ``<root>/<tag>`` (``root`` default :data:`CHECKPOINTS`), the tag a hash of
     the settings and, for the localization, of the energy's settings and the optimiser (part of
     the result). One record per
     sequence: ``assoc_<seed>`` / ``loc_<seed>``, stamped with the version of :data:`CODE`; records of
     another version are refused unless ``reuse_stale``."""
     key = {k: settings[k] for k in ("frames", "pair_step", "window", "mh_windows", "mh_iter", "max_iter")}
+    if part == "association":
+        given = settings.get("given", "navlit")
+        key = {**key, "given": GIVEN_NOISE[given], "ras": AR.RAS_DEFAULTS}
     if part == "localization":
         key = {**key, "energy": Lz.EnergyConfig().__dict__, "optimiser": LBFGS_OPTIONS}
     return Checkpoint(CHECKPOINTS if root is None else root, key, code=CODE, reuse_stale=reuse_stale)
