@@ -304,6 +304,10 @@ def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
     assert ("Timed in 9 back-to-back pairs on the same core, so that both see the same load, navlit is 9.0× "
             "ViZDoom on the wall clock (pairs 8.0–12.0×) and 4.5× per CPU second: it meets the 5× target on the "
             "wall clock and misses it per CPU second.") in plots.bench_sentence(pairs, prov)
+    assert "share of the core" not in plots.bench_sentence(pairs, prov)  # CPU ratio below the wall one
+    pairs["rows"][-1]["cpu_ratio"] = 27.0
+    assert "In those pairs ViZDoom's chunks got 3.0× the share of the core that ours got" in \
+        plots.bench_sentence(pairs, prov)
     slow = plots.bench_sentence(_bench(a2c=500.0, a3c=800.0), prov)
     assert "ViZDoom is not available: vizdoom is not installed" in slow
     assert "The ratio to the peers is not available: no peer measured." in slow

@@ -1188,6 +1188,11 @@ def bench_sentence(bench: dict, prov: dict) -> str:
                      f"{inter['min']:.1f}–{inter['max']:.1f}×)" + (f" and {cr:.1f}× per CPU second" if cr else "")
                      + f": it {_target(inter['value'] >= tgt)} the {tgt:.0f}× target on the wall clock"
                      + (f" and {_target(cr >= tgt)} it per CPU second." if cr else "."))
+        if cr and cr > 1.2 * inter["value"]:
+            parts.append(f"In those pairs ViZDoom's chunks got {cr / inter['value']:.1f}× the share of the core that "
+                         "ours got (its engine and client wake each other every frame, which the scheduler of a "
+                         "loaded core probably favours over a process that computes without pause), so on this "
+                         "machine the wall-clock ratio measures how the core is shared more than the work per frame.")
     elif inter:
         parts.append(f"The back-to-back comparison with ViZDoom is {inter.get('status', 'not available')}.")
     tr = r.get("train_steps_per_s", {})
