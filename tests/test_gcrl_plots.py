@@ -198,7 +198,13 @@ def test_scaling_times_each_task_and_process_count():
     assert row["cpu_s"] > 0 and row["wall_s"] >= row["epoch_wall_s"] > 0
     assert row["cpu_s_per_process"] == [row["cpu_s"]]
     with pytest.raises(ValueError, match="multiple of processes"):
-        protocols.scaling(("FetchReach",), (4,), emulate=6)
+        protocols.scaling(("FetchReach",), (1, 4), emulate=6)
+    with pytest.raises(ValueError, match="tasks must be"):
+        protocols.scaling("FetchReach")
+    with pytest.raises(ValueError, match="processes must be"):
+        protocols.scaling(("FetchReach",), (0,))
+    with pytest.raises(ValueError, match="n_cycles"):
+        protocols.scaling(("FetchReach",), (1,), n_cycles=0)
 
 
 def test_committed_scaling_file_has_both_process_counts():

@@ -268,6 +268,14 @@ def scaling(tasks=("FetchReach", "FetchPush"), processes=(1, 2), *, method: str 
     """
     import torch.multiprocessing as mp
 
+    if isinstance(tasks, str) or not tasks:
+        raise ValueError(f"tasks must be a non-empty sequence of task names, got {tasks!r}")
+    if not processes or any(isinstance(p, bool) or not isinstance(p, (int, np.integer)) or p < 1 for p in processes):
+        raise ValueError(f"processes must be a non-empty sequence of integers >= 1, got {processes!r}")
+    for task in tasks:  # every setting is valid before anything is timed
+        for p in processes:
+            HerConfig.emulating(emulate, p, task=task, method=method, n_epochs=n_epochs, n_cycles=n_cycles,
+                                seed=seed, **kw)
     rows = []
     for task in tasks:
         for p in processes:
