@@ -432,15 +432,19 @@ class ControllerConfig:
 class LearnedController:
     """Greedy controller of a trained :class:`QNet` (module docstring).
 
+    Call ``observe(obs, info)`` before each ``act(pose, cell, waypoints, n)``, as
+    :class:`LearnedHybridAgent` does. Calling the controller with an env returns a fresh copy
+    that shares the network, so it is its own controller factory for
+    :class:`~navlit.hybrid.agent.HybridAgent`.
+
     Parameters
     ----------
-    net : the Q network; config : its :class:`ControllerConfig` (``tolerance`` is used).
-    history : training log (kept in the checkpoint).
-
-    Call ``observe(obs, info)`` before each ``act(pose, cell, waypoints, n)``
-    (:class:`LearnedHybridAgent` does); calling the controller with an env returns a fresh copy
-    (shared network), so it is its own ``controller=`` factory of
-    :class:`~navlit.hybrid.agent.HybridAgent`.
+    net : QNet
+        The Q network.
+    config : ControllerConfig
+        Its configuration (``tolerance`` and ``backward`` are used here).
+    history : dict
+        Training log (kept in the checkpoint).
     """
 
     name = "learned"
