@@ -50,8 +50,9 @@ def add_arguments(p) -> None:
     e = p.add_argument_group("evaluation of one agent on a maze folder")
     e.add_argument("--evaluate", action="store_true", help="evaluate --agent on --maps and print the metrics")
     e.add_argument("--agent", default=None,
-                   help="random, wall-follower, oracle, hybrid[:inverse|bp|oracle] (Chapter 7's "
-                        "navigator) or the path of a NavA3C+D1D2L checkpoint")
+                   help="random, wall-follower, oracle, hybrid[:inverse|bp|oracle|learned|CONTROLLER.pt] "
+                        "(Chapter 7's navigator; learned = the committed learned controller) or the path "
+                        "of a NavA3C+D1D2L checkpoint")
     e.add_argument("--maps", default=None,
                    help="a folder of DeepMind Lab .entityLayer files, or a glob pattern matching them")
     e.add_argument("--episodes", type=int, default=10, help="episodes per map (default 10)")
