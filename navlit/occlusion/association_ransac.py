@@ -17,11 +17,16 @@ plain means allow:
   refitted to its inliers (least squares), its inliers removed, and so on, ``n_models`` times;
 * every track then joins the chain with the smallest residual (the median over its frame pairs of
   the homography transfer error or the Sampson error, pixels squared); tracks no chain explains
-  within ``(3 thresh_px)²`` form one more cluster.
+  within ``(3 thresh_px)²`` form one more cluster. (Refitting each chain to the tracks that chose it
+  and reassigning, twice, raised the validation error from 48 % to 52 %, mean of the four subsets.)
 
 Clusters are scored like every motion segmentation here (:func:`~.association.match_clusters`,
 Hungarian, optimistic for the baseline). Parameters chosen on validation sequences 100–107 (not the
-test set): see :data:`RAS_DEFAULTS`.
+test set) by the mean error over Table 4.2's four subsets (:data:`RAS_DEFAULTS`): homography chains
+48 %, fundamental chains 86 %, both (larger consensus wins) 87 % — on roads most cars move parallel
+to the camera, and one fundamental matrix explains them and the background alike —; two chains per
+motion 68 %; threshold 2.5 px 49 %; 30 neighbours 49 %. The two-frame version of earlier navlit
+versions, :func:`~.association.ransac_baseline`, errs on 77 % of the moving cars' points.
 """
 
 from __future__ import annotations
@@ -57,7 +62,11 @@ def homographies_dlt(a, b) -> np.ndarray:
 
 
 def _null_vectors(A):
-    """Unit vectors minimising ``||A h||`` per batch: the eigenvector of ``AᵀA`` of least eigenvalue."""
+    """Unit vectors minimising ``||A h||`` per batch: for minimal samples (9 or fewer rows) the
+    eigenvector of ``AᵀA`` of least eigenvalue (fast, batched); for least squares the last right
+    singular vector (no squared condition number)."""
+    if A.shape[1] > 9:
+        return np.linalg.svd(A)[2][:, -1]
     AtA = np.einsum("bki,bkj->bij", A, A)
     _, vec = np.linalg.eigh(AtA)
     return vec[..., 0]
