@@ -44,8 +44,10 @@ Pixels more than :data:`MAX_OFF_AXIS_DEG` off the optical axis are rejected (a p
 used to give a pose 76° wrong with a near-zero residual).
 
 **One call.** :func:`solve` checks plain float arrays inside the compiled kernel
-(:func:`_solve_single_kernel`) and falls back to the Python checks only to say what is wrong, so
-one call costs ~11–13 µs of CPU (2-1 or P3P; ~2.5 µs of it the solve) instead of ~45 µs.
+(:func:`_solve_single_kernel`: shapes, finiteness, K, degeneracy) and falls back to the Python
+checks only to say what is wrong, so one call costs ~8–9 µs of CPU (2-1 or P3P; ~2.7 µs of it
+the solve, the rest three small numpy allocations, the call into compiled code and the
+candidate objects) instead of ~45 µs.
 """
 
 from __future__ import annotations
