@@ -191,7 +191,7 @@ def benchmark(quick: bool = False) -> list[dict]:
         for a in actions:
             env.step(a)
 
-    t_ep = timer(episode, min_time=0.2 if quick else 1.0).min
+    t_ep = timer(episode, min_time=0.2 if quick else 1.0)
     cfg = HerConfig(task="FetchReach", method="ours")
     agent = Agent(cfg, 10, 3, 4)
     rng = np.random.default_rng(0)
@@ -199,10 +199,12 @@ def benchmark(quick: bool = False) -> list[dict]:
     buf.store({"o": rng.normal(size=(8, 51, 10)), "ag": rng.normal(size=(8, 51, 3)), "g": rng.normal(size=(8, 50, 3)),
                "u": rng.uniform(-1, 1, (8, 50, 4)), "r": -np.ones((8, 50))})
     batch = sample_her(buf, 256, rng, future_prob=0.8)
-    t_up = timer(lambda: agent.update(batch), min_time=0.2 if quick else 1.0).min
-    rows = [{"metric": "env_steps_per_s", "value": 50 / t_ep, "unit": "steps/s", "env": "FetchReach-v4"},
-            {"metric": "updates_per_s", "value": 1 / t_up, "unit": "updates/s", "batch": 256,
-             "net": "3x256 actor + critic"}]
+    t_up = timer(lambda: agent.update(batch), min_time=0.2 if quick else 1.0)
+    rows = [{"metric": "env_steps_per_s", "value": 50 / t_ep.median, "unit": "steps/s", "env": "FetchReach-v4",
+             "min": 50 / t_ep.max, "max": 50 / t_ep.min, "note": "median of 3 repeats (min-max)"},
+            {"metric": "updates_per_s", "value": 1 / t_up.median, "unit": "updates/s", "batch": 256,
+             "net": "3x256 actor + critic", "min": 1 / t_up.max, "max": 1 / t_up.min,
+             "note": "median of 3 repeats (min-max)"}]
     max_epochs = 1 if quick else 20
     for seed in (0,) if quick else (0, 1):
         for method in ("her", "ours"):

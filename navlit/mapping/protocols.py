@@ -682,9 +682,11 @@ def benchmark(quick: bool = False) -> list[dict]:
                  "unit": "rays/CPU-s", "note": "the plain one-thread loop (bounds-checked DDA, branchy start-up) "
                                                "that cast_rays uses below PARALLEL_MIN_RAYS rays"})
     lengths = np.minimum(log.ranges.ravel(), 8.0)
-    t_trace = timer(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5).min
-    rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace, "unit": "rays/s",
-                 "note": f"all cells of each measured ray into CSR (factor graph build), {numba.get_num_threads()} threads"})
+    t_trace = timer(lambda: raycast.trace_rays(g.grid, starts, ang, lengths), min_time=0.5)
+    rows.append({"metric": "trace_rays_per_s", "value": starts.shape[0] / t_trace.median, "unit": "rays/s",
+                 "min": starts.shape[0] / t_trace.max, "max": starts.shape[0] / t_trace.min,
+                 "note": f"all cells of each measured ray into CSR (factor graph build), {numba.get_num_threads()} "
+                         "threads; median of 3 repeats (min-max)"})
 
     # --- BP message throughput (sum-product, PCSM closed form), full cave graph
     def sweeps(graph, tab, n, parallel, fused=True):
