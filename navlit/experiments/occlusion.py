@@ -8,15 +8,19 @@ thesis). Per sequence:
 
 * **association** — every ``--pair-step``-th frame pair: our model (eq 4.13 with the approximate
   transmission eq 4.8, and for comparison the exact eq 4.7 and none), the BBox heuristic, spectral
-  clustering of trajectories (in the role of BM), multi-model RANSAC (in the role of RAS), opaque
-  cuboids with the given parameters, and the true shapes' z-buffer (oracle). Errors are the
-  fractions of foreground points (points on the given cars) wrongly associated, pooled per
-  sequence, on the four subsets of Table 4.2;
+  clustering of trajectories (in the role of BM), multi-frame sequential RANSAC of rigid motions
+  (in the role of RAS; :mod:`navlit.occlusion.association_ransac`) and the earlier two-frame
+  version, opaque cuboids with the given parameters, and the true shapes' z-buffer (oracle).
+  Errors are the fractions of foreground points (points on the given cars) wrongly associated,
+  pooled per sequence, on the four subsets of Table 4.2. ``--given`` picks the errors of the given
+  cars (:data:`navlit.occlusion.protocols.GIVEN_NOISE`): ``navlit`` (small) writes
+  ``association.json``, ``detector`` (the thesis' detector error, Table 4.3) writes
+  ``association_detector.json``; ``both`` (default) writes both;
 * **localization** — one window of ``--window`` frames: the point-cloud cuboid fit, the
   initialisation, and L-BFGS (``--max-iter`` iterations) on the four energy combinations of Table
   4.3; Metropolis–Hastings too on the first ``--mh-windows`` windows. Errors per car (translation, dimensions, metres).
 
-Writes ``association.json`` and ``localization.json``. Each sequence is checkpointed under
+Writes ``association.json``, ``association_detector.json`` and ``localization.json``. Each sequence is checkpointed under
 ``_build/checkpoints/occlusion/``: a killed run restarted with the same command continues;
 records written by another version of the code are refused unless ``--reuse-stale`` (the
 provenance records how many records were resumed, and from which code version).
