@@ -18,9 +18,10 @@ reference (:func:`association_scores_ref`) spells it out. Points whose best scor
 ``eps_bg`` go to the background, which enters ``Z''`` as one more hypothesis of constant score.
 
 Baselines: the BBox heuristic (end of §4.4.1), a spectral clustering of trajectory affinities in the
-role of BM (Brox & Malik), sequential multi-model RANSAC on fundamental matrices / homographies
-(OpenCV) in the role of RAS, and z-buffers of opaque cuboids (the given ones, and the true ones as
-an oracle upper bound).
+role of BM (Brox & Malik), a two-frame sequential multi-model RANSAC on fundamental matrices /
+homographies (OpenCV; the "RAS (2 frames)" row — the RAS row itself is the multi-frame version of
+:mod:`navlit.occlusion.association_ransac`), and z-buffers of opaque cuboids (the given ones, and
+the true ones as an oracle upper bound).
 """
 
 from __future__ import annotations
