@@ -316,9 +316,14 @@ def spectral_clustering(W, n_clusters: int, seed: int = 0) -> np.ndarray:
     d = W.sum(axis=1)
     Dm = 1.0 / np.sqrt(np.maximum(d, 1e-12))
     L = Dm[:, None] * W * Dm[None, :]
+    vec = None
     if M > 400:  # Lanczos on the top k eigenvectors: the dense solver takes seconds on 1,500 tracks
-        _, vec = sparse_linalg.eigsh(L, k=k, which="LA", v0=np.sqrt(np.maximum(d, 1e-12)), tol=1e-8)
-    else:
+        try:
+            _, vec = sparse_linalg.eigsh(L, k=k, which="LA", v0=np.sqrt(np.maximum(d, 1e-12)), tol=1e-8,
+                                         maxiter=50)
+        except sparse_linalg.ArpackNoConvergence:  # eigenvalue 1 many times over (isolated tracks)
+            vec = None
+    if vec is None:
         _, vec = linalg.eigh(L, subset_by_index=[M - k, M - 1])
     Y = vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-12)
     rng = np.random.default_rng(seed)
