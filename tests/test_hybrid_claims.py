@@ -58,6 +58,7 @@ def world(good: bool) -> dict:
     files[("occlusion", "association.json")] = {"table": {
         "Ours": {"hard": {s: 0.1 if g else 0.5 for s in subsets}},
         **{b: {"hard": {s: 0.2 for s in subsets}} for b in ("BBox", "BM", "RAS")}}}
+    files[("occlusion", "association_detector.json")] = files[("occlusion", "association.json")]
     loc = {"Initialization": {"t": 2.0, "dim": 0.5}}
     for c in ("trackNoOcc+detectNoOcc", "trackNoOcc+detect", "track+detectNoOcc"):
         loc[c] = {"t": 1.8 if g else 2.5, "dim": 0.4 if g else 0.6}
@@ -270,3 +271,16 @@ def test_results_sentence_reads_the_rows_and_says_what_is_missing():
     assert "Latency 1:>1 is 2.00 ± 0.20 (2 s.e.)" in text and "NavA3C+D1D2L (1000 training maps) has 1.00" in text
     assert "94.7 %" in text
     assert plots.results_sentence([], []) == "The result files hold no hybrid row on the unseen maps yet."
+
+
+def test_association_claim_is_partly_when_only_accurate_given_cars_give_the_best_error():
+    subsets = ("Dynamic & occluded", "Occluded", "Dynamic", "All")
+    good = {"table": {"Ours": {"hard": {s: 0.1 for s in subsets}},
+                      **{b: {"hard": {s: 0.2 for s in subsets}} for b in ("BBox", "BM", "RAS")}}}
+    bad = {"table": {"Ours": {"hard": {s: 0.6 for s in subsets}},
+                     **{b: {"hard": {s: 0.2 for s in subsets}} for b in ("BBox", "BM", "RAS")}}}
+    claim = next(c for c in CLAIMS if c.key == "ch4-assoc")
+    files = {("occlusion", "association.json"): good, ("occlusion", "association_detector.json"): bad}
+    row = claims.check_claim(claim, files)
+    assert row["verdict"] == "partly"
+    assert "detector-level" in row["navlit"]

@@ -323,18 +323,27 @@ def _m_recon(files):
 _ASSOC_BASELINES = ("BBox", "BM", "RAS")
 
 
-def _m_assoc(files):
-    tab = files["occlusion/association.json"]["table"]
-    subsets = list(tab["Ours"]["hard"])
+def _assoc_best(tab) -> list[bool]:
     best = []
-    for s in subsets:
+    for s in tab["Ours"]["hard"]:
         base = [tab[b]["hard"][s] for b in _ASSOC_BASELINES if tab[b]["hard"][s] is not None]
         if tab["Ours"]["hard"][s] is not None and base:
             best.append(tab["Ours"]["hard"][s] < min(base))
+    return best
+
+
+def _m_assoc(files):
+    """Both settings of the given 3D cars: navlit's accurate ones and the detector-level ones (the
+    thesis' own given cars, Table 4.3's initialisation error)."""
+    tab = files["occlusion/association.json"]["table"]
+    det = files["occlusion/association_detector.json"]["table"]
+    best, best_det = _assoc_best(tab), _assoc_best(det)
     ours, bbox = tab["Ours"]["hard"]["All"], tab["BBox"]["hard"]["All"]
-    text = (f"ours lowest on {sum(best)}/{len(best)} subsets; all points {100 * ours:.1f} % "
-            f"against {100 * bbox:.1f} % (BBox)")
-    return 100 * ours, text, all_or_some(best)
+    ours_d, bbox_d = det["Ours"]["hard"]["All"], det["BBox"]["hard"]["All"]
+    text = (f"accurate given cars: ours lowest on {sum(best)}/{len(best)} subsets, all points "
+            f"{100 * ours:.1f} % against {100 * bbox:.1f} % (BBox); detector-level given cars: lowest on "
+            f"{sum(best_det)}/{len(best_det)}, {100 * ours_d:.1f} % against {100 * bbox_d:.1f} %")
+    return 100 * ours, text, all_or_some(best + best_det)
 
 
 def _m_loc_occ(files):
@@ -549,8 +558,9 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("ch4-assoc", 4, "§4.5, Table 4.2",
           "the continuous occlusion model gives the best mean association error on every set of tracks",
           "8.6 % vs 12.6 % (BBox) on all points",
-          "reproduced if ours is below BBox, BM and RAS on every subset; partly if on some",
-          ("occlusion/association.json",), _m_assoc),
+          "reproduced if ours is below BBox, BM and RAS on every subset with both the accurate and the "
+          "detector-level given cars; partly if on some",
+          ("occlusion/association.json", "occlusion/association_detector.json"), _m_assoc),
     Claim("ch4-translation", 4, "§4.5, Table 4.3",
           "\"the use of the continuous occlusion model improves the localization accuracy in terms of the "
           "translation error\"", "3.24 m vs 3.95 m without",
