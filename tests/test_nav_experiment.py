@@ -121,7 +121,9 @@ def test_run_specs_follow_section_5_4_1():
     assert [s.name for s in full[:2]] == ["stage1_m0091", "stage5_n1000"]  # the priority order
     assert sorted(s.n_train_maps for s in full if s.stage == 5) == [1, 10, 100, 500, 1000]
     assert {s.stage for s in full if s.map_ids is not None} == {1, 2, 3, 4}
-    assert all(s.map_ids == (mazes.STATIC_MAP_IDS[0],) for s in full if s.stage <= 4)
+    assert all(len(s.map_ids) == 1 and s.map_ids[0] in mazes.STATIC_MAP_IDS for s in full if s.stage <= 4)
+    assert all(s.map_ids == (mazes.STATIC_MAP_IDS[0],) for s in full if 2 <= s.stage <= 4)
+    assert {s.map_ids for s in full if s.stage == 1} == {(m,) for m in mazes.STATIC_MAP_IDS[:3]}
     assert all(s.maze_size == 9 and s.episode_steps == 1200 for s in full)
     with pytest.raises(ValueError, match="unknown run"):
         protocols.plan(True, ["stage9"])
