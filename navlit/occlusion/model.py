@@ -412,6 +412,11 @@ def transmission_exact(rays, lambdas, means, covs, k: float = K_OCC, near: float
     lam = np.ascontiguousarray(_check_lambdas(lambdas, len(r)))
     if int(n_sub) != n_sub or n_sub < 2:
         raise ValueError(f"n_sub must be an integer >= 2, got {n_sub!r}")
+    # beyond every object's support (ζ > 1.7) the transmission is constant: clamp far queries there
+    # (1e155 m would overflow the quadrature)
+    A, lam_star, zmin = ray_quadratic(r, m, covs)
+    far = np.max(lam_star + np.sqrt(np.maximum(1.7 - zmin, 0.0) / A), axis=1)
+    lam = np.ascontiguousarray(np.minimum(lam, np.maximum(far, float(near))[:, None] + 1.0))
     logt = _log_transmission_exact(np.ascontiguousarray(r), lam, np.ascontiguousarray(m), np.ascontiguousarray(P),
                                    float(k), float(near), int(n_sub), 1.7)
     return np.exp(logt)
