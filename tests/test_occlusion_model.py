@@ -190,9 +190,9 @@ def test_bad_input_raises_clear_errors():
 
 def test_exact_transmission_is_constant_beyond_the_objects_and_finite_at_huge_depths():
     means = np.array([[0.0, 1.0, 12.0], [2.0, 1.0, 20.0]])
-    covs = model.sigma_from_dimensions([[4.0, 1.8, 1.5], [4.5, 1.9, 1.6]], [0.3, -0.4])
+    covs = M.sigma_from_dimensions([[4.0, 1.8, 1.5], [4.5, 1.9, 1.6]], [0.3, -0.4])
     rays = np.array([[0.0, 0.05, 1.0], [0.1, 0.05, 1.0]])
     rays /= np.linalg.norm(rays, axis=1)[:, None]
-    T = model.transmission_exact(rays, np.array([40.0, 1e3, 1e9, 1.5e155]), means, covs)
+    T = M.transmission_exact(rays, np.array([40.0, 1e3, 1e9, 1.5e155]), means, covs)
     assert np.all(np.isfinite(T))
     np.testing.assert_allclose(T, T[:, :1].repeat(4, axis=1), rtol=1e-9, atol=0)
