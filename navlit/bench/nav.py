@@ -288,6 +288,32 @@ def vec_env_fps(quick: bool = False) -> dict:
                     setup=f"VecNavMazeEnv, {n} envs, 84x84 RGB + depth, 1 core")
 
 
+def _cpu_now() -> float:
+    """CPU seconds of this process and its (finished) children."""
+    import resource
+
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                               resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def _train_setup(quick: bool):
+    """The training benchmarks' common set-up: ``n`` envs per worker, ``k`` updates per episode,
+    ``reps`` timed episodes, the A2C config, the episode length and ``make_env(rank)``."""
+    from ..nav import a2c, env as nav_env, mazes
+
+    s = _sizes(quick)
+    n, k, reps = s["train_envs"], s["train_updates"], 3
+    cfg = a2c.A2CConfig(seed=0)
+    T = cfg.rollout * k
+    env_cfg = nav_env.NavConfig(episode_steps=T)
+    maze_set = mazes.generate_maze_set(n=n * 4, size=9, seed=0)
+
+    def make_env(rank):
+        return nav_env.VecNavMazeEnv(maze_set[rank * n:(rank + 1) * n], n_envs=n, config=env_cfg, seed=rank)
+
+    return n, k, reps, cfg, T, make_env
+
+
 def train_steps_per_s(quick: bool = False, workers: int | None = None) -> dict:
     """``train_steps_per_s`` row: env-steps/s of :func:`navlit.nav.a2c.train` end to end (rollout
     with rendering, model, losses, backward, Adam) with one synchronous worker per core of this
@@ -299,32 +325,17 @@ def train_steps_per_s(quick: bool = False, workers: int | None = None) -> dict:
     process start-up and the warm-up episode not). ``cpu_rate``: all the run's env-steps per CPU
     second of this process and its workers (warm-up and start-up included); times ``workers`` it
     estimates the rate on idle cores."""
-    s = _sizes(quick)
     import dataclasses
 
-    from ..nav import a2c, env as nav_env, mazes
+    from ..nav import a2c
 
-    n, k, reps = s["train_envs"], s["train_updates"], 3
-    cfg = a2c.A2CConfig(seed=0)
-    T = cfg.rollout * k
-    env_cfg = nav_env.NavConfig(episode_steps=T)
-    maze_set = mazes.generate_maze_set(n=n * 4, size=9, seed=0)
-
-    def make_env(rank):
-        return nav_env.VecNavMazeEnv(maze_set[rank * n:(rank + 1) * n], n_envs=n, config=env_cfg, seed=rank)
-
-    import resource
-
-    def cpu_now():
-        return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
-                                                       resource.getrusage(resource.RUSAGE_CHILDREN)))
-
+    n, k, reps, cfg, T, make_env = _train_setup(quick)
     with _cores(None) as cores:
         w = cores if workers is None else workers
         cfg = dataclasses.replace(cfg, total_steps=(1 + reps) * w * n * T)
-        c0 = cpu_now()
+        c0 = _cpu_now()
         hist = a2c.train(cfg, make_env if w > 1 else make_env(0), workers=w, progress=False).history
-        cpu_s = cpu_now() - c0
+        cpu_s = _cpu_now() - c0
     rates = np.array([h["steps_per_s"] for h in hist[1:]])
     med = float(np.median(rates))
     name = "train_steps_per_s" if workers is None else f"train_steps_per_s_{w}_worker{'s' * (w > 1)}"
@@ -343,30 +354,16 @@ def a3c_steps_per_s(quick: bool = False) -> dict:
     ``value`` is :func:`navlit.nav.a3c.throughput` (the sum of the workers' rates after their
     warm-up episode); ``cpu_rate`` all the run's env-steps per CPU second of this process and its
     workers."""
-    s = _sizes(quick)
     import dataclasses
-    import resource
 
-    from ..nav import a2c, a3c, env as nav_env, mazes
+    from ..nav import a3c
 
-    n, k, reps = s["train_envs"], s["train_updates"], 3
-    cfg = a2c.A2CConfig(seed=0)
-    T = cfg.rollout * k
-    env_cfg = nav_env.NavConfig(episode_steps=T)
-    maze_set = mazes.generate_maze_set(n=n * 4, size=9, seed=0)
-
-    def make_env(rank):
-        return nav_env.VecNavMazeEnv(maze_set[rank * n:(rank + 1) * n], n_envs=n, config=env_cfg, seed=rank)
-
-    def cpu_now():
-        return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
-                                                       resource.getrusage(resource.RUSAGE_CHILDREN)))
-
+    n, k, reps, cfg, T, make_env = _train_setup(quick)
     with _cores(None) as cores:
         cfg = dataclasses.replace(cfg, total_steps=(1 + reps) * cores * n * T)
-        c0 = cpu_now()
+        c0 = _cpu_now()
         hist = a3c.train(cfg, make_env, workers=cores, progress=False).history
-        cpu_s = cpu_now() - c0
+        cpu_s = _cpu_now() - c0
     value = a3c.throughput(hist, skip=1)
     rates = np.array([r["worker_steps_per_s"] for r in hist])
     return {"metric": "a3c_steps_per_s", "value": value, "unit": "env-steps/s", "repeats": len(hist),

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PurePursuit", "pure_pursuit_actions"]
+__all__ = ["PurePursuit", "pure_pursuit_actions", "check_act_inputs"]
 
 
 @numba.njit(cache=True)
@@ -72,15 +72,16 @@ def _pursuit_kernel(pose, cell, waypoints, n, lookahead, tol, out, carrot):
             out[i] = 3 if diff > 0 else 2
 
 
-def pure_pursuit_actions(pose, cell, waypoints, n, lookahead: float = 0.7, tolerance: float = 0.1):
-    """Actions (N,) int64 and carrots (N, 2) of the pure-pursuit rule (module docstring).
+def check_act_inputs(pose, cell, waypoints, n):
+    """The controller inputs (every controller's ``act``), validated and made contiguous.
 
     Parameters
     ----------
-    pose : (N, 3) (x, y, theta), cells and radians.
-    cell : (N, 2) int (row, col) of the agent.
-    waypoints : (N, K, 2) int cells, the first ``n[i]`` of row ``i`` valid.
-    n : (N,) int valid waypoints (0: drive to the own cell's centre).
+    pose, cell, waypoints, n : as :func:`pure_pursuit_actions`.
+
+    Returns
+    -------
+    ``pose`` (N, 3) float64, ``cell`` (N, 2), ``waypoints`` (N, K, 2), ``n`` (N,), int64.
     """
     pose = np.ascontiguousarray(pose, np.float64)
     if pose.ndim != 2 or pose.shape[1] != 3 or not np.isfinite(pose).all():
@@ -95,6 +96,21 @@ def pure_pursuit_actions(pose, cell, waypoints, n, lookahead: float = 0.7, toler
         raise ValueError(f"waypoints must have shape ({N}, K, 2), got {waypoints.shape}")
     if n.shape != (N,) or (n < 0).any() or (n > waypoints.shape[1]).any():
         raise ValueError(f"n must be ({N},) counts in [0, {waypoints.shape[1]}], got {n!r}")
+    return pose, cell, waypoints, n
+
+
+def pure_pursuit_actions(pose, cell, waypoints, n, lookahead: float = 0.7, tolerance: float = 0.1):
+    """Actions (N,) int64 and carrots (N, 2) of the pure-pursuit rule (module docstring).
+
+    Parameters
+    ----------
+    pose : (N, 3) (x, y, theta), cells and radians.
+    cell : (N, 2) int (row, col) of the agent.
+    waypoints : (N, K, 2) int cells, the first ``n[i]`` of row ``i`` valid.
+    n : (N,) int valid waypoints (0: drive to the own cell's centre).
+    """
+    pose, cell, waypoints, n = check_act_inputs(pose, cell, waypoints, n)
+    N = pose.shape[0]
     if not (lookahead > 0 and tolerance > 0):
         raise ValueError(f"lookahead and tolerance must be > 0, got {lookahead!r}, {tolerance!r}")
     out = np.empty(N, np.int64)

@@ -50,6 +50,7 @@ from torch import nn
 
 from ..gcrl.losses import critic_loss, ddpg_target, step_loss
 from .agent import HybridAgent, HybridState
+from .control import check_act_inputs
 from .mapping import SCAN_ROW, scan_geometry
 
 __all__ = ["N_BEAMS", "SCAN_MAX", "MAX_RUN", "N_FEATURES", "ControllerConfig", "QNet", "LearnedController",
@@ -168,23 +169,6 @@ def _targets_kernel(pose, cell, waypoints, n, latched, max_run, tol, target, rea
         reached[i] = dist < tol
 
 
-def _check_act_inputs(pose, cell, waypoints, n):
-    pose = np.ascontiguousarray(pose, np.float64)
-    if pose.ndim != 2 or pose.shape[1] != 3 or not np.isfinite(pose).all():
-        raise ValueError(f"pose must be a finite (N, 3) array, got shape {pose.shape}")
-    N = pose.shape[0]
-    cell = np.ascontiguousarray(cell, np.int64)
-    waypoints = np.ascontiguousarray(waypoints, np.int64)
-    n = np.ascontiguousarray(n, np.int64)
-    if cell.shape != (N, 2):
-        raise ValueError(f"cell must have shape ({N}, 2), got {cell.shape}")
-    if waypoints.ndim != 3 or waypoints.shape[0] != N or waypoints.shape[2] != 2:
-        raise ValueError(f"waypoints must have shape ({N}, K, 2), got {waypoints.shape}")
-    if n.shape != (N,) or (n < 0).any() or (n > waypoints.shape[1]).any():
-        raise ValueError(f"n must be ({N},) counts in [0, {waypoints.shape[1]}], got {n!r}")
-    return pose, cell, waypoints, n
-
-
 def straight_targets(pose, cell, waypoints, n, latched=None, *, max_run: int = MAX_RUN,
                      tolerance: float = 0.25):
     """The goal cell of every env: the end of the straight run of waypoints ahead.
@@ -206,7 +190,7 @@ def straight_targets(pose, cell, waypoints, n, latched=None, *, max_run: int = M
     -------
     target (N, 2) int64 goal cells and reached (N,) bool.
     """
-    pose, cell, waypoints, n = _check_act_inputs(pose, cell, waypoints, n)
+    pose, cell, waypoints, n = check_act_inputs(pose, cell, waypoints, n)
     N = pose.shape[0]
     if latched is None:
         latched = np.full((N, 2), -1, np.int64)
@@ -486,7 +470,7 @@ class LearnedController:
     def act(self, pose, cell, waypoints, n) -> np.ndarray:
         """Actions (N,) int64: greedy in Q towards :func:`straight_targets`' goal; rotate right
         (look around) where that goal is the own cell and reached."""
-        pose, cell, waypoints, n = _check_act_inputs(pose, cell, waypoints, n)
+        pose, cell, waypoints, n = check_act_inputs(pose, cell, waypoints, n)
         N = pose.shape[0]
         if self._beams is None or len(self._beams) != N:
             raise RuntimeError("call observe(obs, info) with this step's observation before act "
