@@ -4,7 +4,7 @@ do not edit. ``tests/test_mutloc_derivation.py`` checks that regenerating reprod
 import numba
 
 
-@numba.njit(cache=True, fastmath={'nsz', 'reassoc'})
+@numba.njit(cache=True)
 def octic_21(w12, q12_sq, p2p3, q2q3, p3_sq, q2_sq, p1p3, q1q3, q1_sq):
     """Coefficients k0..k8 (ascending powers of gamma_1) of eq (3.17), template '21'."""
     x0 = q1_sq**3
@@ -349,7 +349,7 @@ def octic_21(w12, q12_sq, p2p3, q2q3, p3_sq, q2_sq, p1p3, q1q3, q1_sq):
     return k0, k1, k2, k3, k4, k5, k6, k7, k8
 
 
-@numba.njit(cache=True, fastmath={'nsz', 'reassoc'})
+@numba.njit(cache=True)
 def octic_30(w12, w23, w13, q12_sq, q23_sq, q13_sq):
     """Coefficients k0..k8 (ascending powers of gamma_1) of eq (3.17), template '30'."""
     x0 = q12_sq**2

@@ -55,14 +55,6 @@ GENERATED_ARGS = {t: tuple(SAME_SIDE_COSINES[t].get(n, n) for n in names) for t,
 
 GENERATED_PATH = Path(__file__).with_name("_octic.py")
 
-#: LLVM flags of the generated functions: reassociation (and no signed zeros) lets the compiler
-#: regroup the hundreds of products, 0.65 → 0.39 µs per octic (2.84 → 2.65 µs per batched 2-1
-#: problem, measured A/B in one process); no NaN/inf assumptions, and the coefficients change
-#: at rounding level only (≤ 1e-11 of the largest), which the Newton polish on the original
-#: equations (3.12) removes: on 10⁶ noise-free rigs (seed 12345) P3P has 0 failures (1 with
-#: the plain octic), 2-1 has 0 either way (tests/test_mutloc.py checks the exactness)
-OCTIC_FASTMATH = {"nsz", "reassoc"}
-
 
 def gammas():
     """The unknown ranges γ₁, γ₂, γ₃ (eq 3.10)."""
@@ -174,7 +166,7 @@ def _function_source(template: str) -> str:
     names = GENERATED_ARGS[template]
     subs, reduced = sp.cse(coeffs, symbols=sp.numbered_symbols("x"), optimizations="basic")
     lines = [
-        "@numba.njit(cache=True, fastmath={" + ", ".join(map(repr, sorted(OCTIC_FASTMATH))) + "})",
+        "@numba.njit(cache=True)",
         f"def octic_{template}({', '.join(names)}):",
         f'    """Coefficients k0..k8 (ascending powers of gamma_1) of eq (3.17), template {template!r}."""',
     ]
