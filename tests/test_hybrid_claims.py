@@ -284,3 +284,13 @@ def test_association_claim_is_partly_when_only_accurate_given_cars_give_the_best
     row = claims.check_claim(claim, files)
     assert row["verdict"] == "partly"
     assert "detector-level" in row["navlit"]
+
+
+def test_success_rate_counts_episodes_with_a_goal_hit():
+    from navlit.hybrid import plots
+
+    row = {"maps": [{"episodes": 1, "mean": {"goal_hits": h}} for h in (0.0, 1.0, 3.0, 0.0)]}
+    assert plots.success_rate(row) == 0.5
+    assert plots.success_rate({"maps": [{"episodes": 2, "mean": {"goal_hits": 1.0}}]}) is None
+    assert plots.success_rate({}) is None
+    assert plots.unseen_table([dict(row, agent="hybrid", mean={}, std={})])[0]["success %"] == "50"

@@ -13,7 +13,7 @@ import numpy as np
 from .agent import HybridAgent
 
 __all__ = ["run_snapshots", "plot_snapshots", "architecture_figure", "layer_names", "agent_label", "unseen_table",
-           "planning_table", "results_sentence"]
+           "planning_table", "results_sentence", "success_rate"]
 
 
 def run_snapshots(maze, at=(40, 150, 600), *, seed: int = 0, config=None, agent=None) -> list[dict]:
@@ -151,13 +151,29 @@ def _pm(row, key, digits=2):
     return f"{m:.{digits}f}" + (f" ± {s:.{digits}f}" if s is not None and np.isfinite(s) else "")
 
 
+def success_rate(row: dict) -> float | None:
+    """Share of the episodes that reach the goal at least once ("success within the episode"),
+    from the per-map rows of one evaluation row; None where a map has more than one episode (its
+    mean goal hits do not say how many episodes hit) or the row has no per-map data."""
+    maps = row.get("maps") or []
+    if not maps or any(m.get("episodes") != 1 for m in maps):
+        return None
+    return float(np.mean([(m.get("mean") or {}).get("goal_hits", 0.0) >= 1 for m in maps]))
+
+
 def unseen_table(rows) -> list[dict]:
     """One table row per agent on the unseen maps (mean ± standard deviation over the episodes):
-    reward, goal hits, Latency 1:>1, Distance-inefficiency."""
-    return [{"agent": agent_label(r), "kind": r.get("kind", ""), "reward": _pm(r, "reward", 1),
-             "goal hits": _pm(r, "goal_hits", 1), "Latency 1:>1": _pm(r, "latency_1_gt_1"),
-             "Distance-ineff.": _pm(r, "distance_inefficiency"), "episodes": (r.get("n") or {}).get("reward")}
-            for r in rows]
+    reward, goal hits, Latency 1:>1, Distance-inefficiency, and the success within the episode
+    (:func:`success_rate`, %)."""
+    out = []
+    for r in rows:
+        sr = success_rate(r)
+        out.append({"agent": agent_label(r), "kind": r.get("kind", ""), "reward": _pm(r, "reward", 1),
+                    "goal hits": _pm(r, "goal_hits", 1), "Latency 1:>1": _pm(r, "latency_1_gt_1"),
+                    "Distance-ineff.": _pm(r, "distance_inefficiency"),
+                    "success %": None if sr is None else f"{100 * sr:.0f}",
+                    "episodes": (r.get("n") or {}).get("reward")})
+    return out
 
 
 def planning_table(rows) -> list[dict]:
