@@ -107,6 +107,39 @@ def test_tiny_train_and_collect_write_results_with_provenance(tmp_path, capsys, 
     assert [r["condition"] for r in rows if r["kind"] == "trained"] == [protocols.CONDITIONS[0]]
 
 
+def test_collect_keeps_the_rows_of_a_run_whose_folder_is_gone(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    protocols.train_run(protocols.QUICK_RUNS["stage5_n10"], runs, progress=False, echo=False)
+    protocols.collect(runs, out, full=False, echo=False)
+    files = ("stages", "unseen", "planning", "curves")
+    before = {f: json.loads((out / f"{f}.json").read_text()) for f in files}
+    prov0 = json.loads((out / ("unseen.json" + SIDECAR_SUFFIX)).read_text())
+    assert prov0["carried_over"] == {}
+
+    def trained(d):
+        return [r for r in d["rows"] if r["kind"] == "trained"]
+
+    for _ in range(2):  # an empty run root (the run folders lost), twice: carried rows stay verbatim
+        protocols.collect(tmp_path / "new_root", out, full=False, echo=False)
+        after = {f: json.loads((out / f"{f}.json").read_text()) for f in files}
+        for f in ("stages", "unseen", "planning"):
+            rows = trained(after[f])
+            assert rows and all(r.pop("carried_over") is True for r in rows)
+            assert rows == trained(before[f]), f
+        run = after["curves"]["runs"]["stage5_n10"]
+        assert run.pop("carried_over") is True and run == before["curves"]["runs"]["stage5_n10"]
+        assert run["history"] and after["unseen"]["runs"]["stage5_n10"]["env_steps"] == run["env_steps"] > 0
+        never = after["curves"]["runs"]["stage1_m0091"]  # never trained: nothing to carry
+        assert never["env_steps"] == 0 and "carried_over" not in never
+        origin = json.loads((out / ("unseen.json" + SIDECAR_SUFFIX)).read_text())["carried_over"]
+        assert set(origin) == {"stage5_n10"}
+        assert {k: origin["stage5_n10"]["unseen.json"][k] for k in ("git_commit", "date")} == \
+            {k: prov0[k] for k in ("git_commit", "date")}  # the file they came from, kept when carried again
+    # the training command's curves.json keeps the run too
+    protocols.write_curves(tmp_path / "new_root", out, full=False)
+    assert json.loads((out / "curves.json").read_text())["runs"]["stage5_n10"]["history"] == run["history"]
+
+
 def test_baselines_only_collect_needs_no_checkpoint(tmp_path):
     paths = protocols.collect(tmp_path / "runs", tmp_path / "out", full=False, names=["stage1_m0091"],
                               baselines_only=True, echo=False)
@@ -123,7 +156,7 @@ def test_run_specs_follow_section_5_4_1():
     assert {s.stage for s in full if s.map_ids is not None} == {1, 2, 3, 4}
     assert all(len(s.map_ids) == 1 and s.map_ids[0] in mazes.STATIC_MAP_IDS for s in full if s.stage <= 4)
     assert all(s.map_ids == (mazes.STATIC_MAP_IDS[0],) for s in full if 2 <= s.stage <= 4)
-    assert {s.map_ids for s in full if s.stage == 1} == {(m,) for m in mazes.STATIC_MAP_IDS[:3]}
+    assert {s.map_ids for s in full if s.stage == 1} == {(m,) for m in mazes.STATIC_MAP_IDS}  # all 10 static maps
     assert all(s.maze_size == 9 and s.episode_steps == 1200 for s in full)
     with pytest.raises(ValueError, match="unknown run"):
         protocols.plan(True, ["stage9"])

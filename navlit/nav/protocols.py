@@ -110,7 +110,7 @@ def _stage5_runs(budgets: dict, **kw) -> dict:
 #: claim), stage 5 on 100, 10, 1 maps, stages 2–4 on the same static map, stage 5 on 500 maps.
 #: Budgets fit two shared CPU cores over three working sessions (≈ 400–1200 env steps/s), i.e.
 #: 0.3–4 % of the thesis' 1e8; the queue script raises them in rounds, so every run gets a checkpoint
-#: early. Stage 1 also runs on two more of the 10 chosen static maps.
+#: early. Stage 1 also runs on the other 9 of the 10 chosen static maps (300k steps each).
 RUNS: dict[str, RunSpec] = {}
 _S = STATIC_MAP_IDS[0]
 RUNS.update({f"stage1_m{_S:04d}": RunSpec(f"stage1_m{_S:04d}", 1, 1, (_S,), 1_500_000)})
@@ -119,6 +119,7 @@ RUNS.update({f"stage{k}_m{_S:04d}": RunSpec(f"stage{k}_m{_S:04d}", k, 1, (_S,), 
 RUNS.update(_stage5_runs({500: 300_000}))
 RUNS.update({f"stage1_m{m:04d}": RunSpec(f"stage1_m{m:04d}", 1, 1, (m,), 300_000) for m in STATIC_MAP_IDS[1:3]})
 RUNS[f"stage1_m{_S:04d}_lr1e-4"] = RunSpec(f"stage1_m{_S:04d}_lr1e-4", 1, 1, (_S,), 307_200, lr=1e-4)
+RUNS.update({f"stage1_m{m:04d}": RunSpec(f"stage1_m{m:04d}", 1, 1, (m,), 300_000) for m in STATIC_MAP_IDS[3:10]})
 
 #: The run evaluated on the planning maps and under the apples / textures ablation (the thesis:
 #: the agent trained on 1000 maps); in quick mode the stage-5 run with most maps.
@@ -375,6 +376,49 @@ def _copy_slim(ck: dict, spec: RunSpec, dest: Path, prov: dict) -> Path:
     return dest
 
 
+class _Carried:
+    """What a collection keeps of the runs it cannot evaluate (no checkpoint in the run root nor in
+    ``run_root/_collected``, e.g. after the run folders were lost): their run-list entries and
+    "trained" rows, copied verbatim from the results files already in ``out`` and marked
+    ``"carried_over": true``. :attr:`origins` (run -> file -> commit/date of the file they came from,
+    kept through repeated carrying) goes into the provenance."""
+
+    FILES = ("curves", "stages", "unseen", "planning")
+
+    def __init__(self, out):
+        self.files = {}
+        for f in self.FILES:
+            p = Path(out) / f"{f}.json"
+            if p.exists():
+                side = Path(str(p) + SIDECAR_SUFFIX)
+                self.files[f] = (json.loads(p.read_text()), json.loads(side.read_text()) if side.exists() else {})
+        self.origins: dict = {}
+
+    def _use(self, name: str, f: str) -> None:
+        prov = self.files[f][1]
+        before = prov.get("carried_over", {}).get(name, {}).get(f"{f}.json")
+        self.origins.setdefault(name, {})[f"{f}.json"] = before or {
+            k: prov.get(k) for k in ("git_commit", "date", "command")}
+
+    def run(self, name: str) -> dict | None:
+        """The run's entry of the first file that lists it as trained (curves.json holds the
+        history), or None."""
+        for f in self.FILES:
+            runs = self.files.get(f, ({}, {}))[0].get("runs", {})
+            if runs.get(name, {}).get("env_steps"):
+                self._use(name, f)
+                return {**runs[name], "carried_over": True}
+        return None
+
+    def rows(self, f: str, name: str, **match) -> list[dict]:
+        """The "trained" rows of run ``name`` in ``f``.json (with the given label values), in file order."""
+        rows = [{**r, "carried_over": True} for r in self.files.get(f, ({}, {}))[0].get("rows", [])
+                if r.get("kind") == "trained" and r.get("run") == name and all(r.get(k) == v for k, v in match.items())]
+        if rows:
+            self._use(name, f)
+        return rows
+
+
 def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, baselines_only: bool = False,
             seed: int = 0, progress: bool = False, echo: bool = True, reuse_stale: bool = False,
             ablation: bool = True) -> list[Path]:
@@ -385,7 +429,9 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
     the checkpoint copy collected before (``run_root/_collected/<run>.pt``, evaluations cached), so
     collecting run by run adds up; the run list (curves.json) always holds every run.
     ``baselines_only`` evaluates only the scripted baselines (no checkpoint needed); without
-    ``ablation`` the trained agents meet the unseen maps only under the training condition."""
+    ``ablation`` the trained agents meet the unseen maps only under the training condition.
+    A run with no checkpoint to evaluate keeps its rows and run entry from the files already in
+    ``out`` (:class:`_Carried`: verbatim, ``"carried_over": true``, listed in the provenance)."""
     import torch
 
     torch.set_num_threads(1)  # one torch thread per process (a second one only spins on 2 shared cores)
@@ -398,10 +444,11 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
     say = (lambda *a: print(*a, flush=True)) if echo else (lambda *a: None)
     # ---- the runs as far as they got
     found, summaries = {}, {}
+    carried = _Carried(out)
     for spec in specs:
         path = find_checkpoint(run_root, spec.name)
         ck = _load(path) if path is not None else None
-        summaries[spec.name] = run_summary(spec, ck)
+        summaries[spec.name] = run_summary(spec, ck) if ck is not None else (carried.run(spec.name) or run_summary(spec, None))
         if baselines_only:
             continue
         if spec.name not in evaluated:  # keep the checkpoint collected before (its evaluations are cached)
@@ -427,20 +474,25 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
     # ---- stages.json: stages 1-4 on their training map, stage 5 (most maps) on the static maps
     rows, cond0 = [], CONDITIONS[0]
     stage_sets = {}  # (stage, map ids) -> mazes, for the baselines
-    for name, (spec, path, ck) in found.items():
-        if spec.stage <= 4:
-            mz = train_mazes(spec)
-            cfg = NavConfig.stage(spec.stage, episode_steps=T)
-            say(f"evaluate {name} on its training map")
-            rows.append(ev.row(name, mz, sizes.train_map_episodes, cfg, trained_label(spec, ck, spec.stage, "train_map", cond0),
-                               ckpt=path, batch_size=sizes.batch_size))
-            stage_sets[(spec.stage, tuple(spec.map_ids))] = (mz, "train_map", sizes.train_map_episodes)
+    for spec in [s for s in specs if s.stage <= 4]:
+        if spec.name not in found:
+            rows += carried.rows("stages", spec.name, eval_set="train_map")
+            continue
+        name, (_, path, ck) = spec.name, found[spec.name]
+        mz = train_mazes(spec)
+        cfg = NavConfig.stage(spec.stage, episode_steps=T)
+        say(f"evaluate {name} on its training map")
+        rows.append(ev.row(name, mz, sizes.train_map_episodes, cfg, trained_label(spec, ck, spec.stage, "train_map", cond0),
+                           ckpt=path, batch_size=sizes.batch_size))
+        stage_sets[(spec.stage, tuple(spec.map_ids))] = (mz, "train_map", sizes.train_map_episodes)
     stage5 = sorted((v for v in found.values() if v[0].stage == 5), key=lambda v: -v[0].n_train_maps)
     main = MAIN_RUN if full else max((s for s in QUICK_RUNS.values() if s.stage == 5), key=lambda s: s.n_train_maps).name
     for spec, path, ck in [v for v in stage5 if v[0].name == main]:
         say(f"evaluate {spec.name} on the static maps")
         rows.append(ev.row(spec.name, static, sizes.static_map_episodes, NavConfig.stage(5, episode_steps=T),
                            trained_label(spec, ck, 5, "static_maps", cond0), ckpt=path, batch_size=sizes.batch_size))
+    if main not in found:
+        rows += carried.rows("stages", main, eval_set="static_maps")
     for spec in specs:  # baselines also where no run exists yet
         if spec.stage <= 4:
             stage_sets.setdefault((spec.stage, tuple(spec.map_ids)), (train_mazes(spec), "train_map", sizes.train_map_episodes))
@@ -459,7 +511,8 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
         return provenance(wall_time_s=time.perf_counter() - t_start, seeds=[seed], run_root=str(run_root),
                           checkpoints={k: str(v[1]) for k, v in found.items()},
                           env_steps={k: v["env_steps"] for k, v in summaries.items()},
-                          eval_wall_s=round(ev.seconds, 1), eval_cache=ev.ck.summary())
+                          eval_wall_s=round(ev.seconds, 1), eval_cache=ev.ck.summary(),
+                          carried_over=carried.origins)
 
     written.append(write_result(out / "stages.json", {
         "maze_size": 9, "episode_steps": T, "static_map_ids": static_ids, "partial": partial,
@@ -467,7 +520,11 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
         "rows": rows, **meta}, prov()))
     # ---- unseen.json: stage 5 runs on the same unseen maps, 4 conditions
     rows = []
-    for spec, path, ck in sorted(stage5, key=lambda v: v[0].n_train_maps):
+    for spec in sorted((s for s in specs if s.stage == 5), key=lambda s: s.n_train_maps):
+        if spec.name not in found:
+            rows += carried.rows("unseen", spec.name)
+            continue
+        _, path, ck = found[spec.name]
         main_run = spec.name == main
         for cond in CONDITIONS if ablation and (main_run or sizes.ablation_all_runs) else CONDITIONS[:1]:
             say(f"evaluate {spec.name} unseen {cond}")
@@ -495,6 +552,8 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
             rows.append(ev.row(spec.name, [pmaps[pm]], sizes.planning_episodes, pcfg,
                                trained_label(spec, ck, 1, "planning", cond0, planning_map=pm), ckpt=path,
                                planning=True, batch_size=sizes.batch_size))
+        if main not in found:
+            rows += carried.rows("planning", main, planning_map=pm)
         for b in BASELINES:
             say(f"evaluate {b} planning {pm}")
             r = ev.row(b, [pmaps[pm]], sizes.planning_episodes, pcfg,
@@ -536,10 +595,12 @@ def write_curves(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None,
     """Only ``curves.json`` (the learning curves and run list; cheap, no evaluation)."""
     t0 = time.perf_counter()
     out = Path(out) if out is not None else ((config.RESULTS_DIR if full else config.REPO_ROOT / "_build" / "results") / "nav")
-    summaries = {}
+    summaries, carried = {}, _Carried(out)  # a run without a checkpoint keeps its entry (see collect)
     for spec in plan(full, names):
         p = find_checkpoint(run_root, spec.name)
-        summaries[spec.name] = run_summary(spec, _load(p) if p is not None else None)
+        summaries[spec.name] = (run_summary(spec, _load(p)) if p is not None
+                                else carried.run(spec.name) or run_summary(spec, None))
     partial = any(s["env_steps"] < s["budget_steps"] for s in summaries.values())
     return write_result(out / "curves.json", {"partial": partial, "runs": summaries, "full": full, "seed": seed},
-                        provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], run_root=str(run_root)))
+                        provenance(wall_time_s=time.perf_counter() - t0, seeds=[seed], run_root=str(run_root),
+                                   carried_over=carried.origins))
