@@ -111,10 +111,14 @@ def test_stage_panels_and_unseen_curves_group_rows():
                        _row("wall-follower", "baseline", 5, "static_maps", [91, 138])]}
     second = _row("NavA3C+D1D2L", "trained", 1, "train_map", [91], 1)
     stages["rows"][1]["run"], second["run"] = "stage1_m0091", "stage1_m0091_lr1e-4"
-    stages["rows"].append(second)
+    other_map = _row("NavA3C+D1D2L", "trained", 1, "train_map", [138], 1)
+    other_map["run"] = "stage1_m0138"
+    stages["rows"] += [second, other_map]
     p = plots.stage_panels(stages)
     assert list(p["stage 1: static goal, static spawn"]) == ["NavA3C+D1D2L", "NavA3C+D1D2L [stage1_m0091_lr1e-4]",
                                                              "oracle"]
+    # a stage-1 run on another static map is the same agent (a second run only on the same map is apart)
+    assert list(p["stage 1: static goal, static spawn"]["NavA3C+D1D2L"]) == ["map 91", "map 138"]
     assert list(p) == ["stage 1: static goal, static spawn", "stage 5: random maze (1000 training maps)"]
     assert list(p["stage 5: random maze (1000 training maps)"]["wall-follower"]) == ["map 91", "map 138"]
     text = plots.stage_sentences(p)
@@ -323,3 +327,43 @@ def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
                                         "vizdoom_fps"]
     assert rows[0]["wall-clock rate"] == "30,000" and rows[0]["per CPU second"] == "40,000"
     assert rows[-1]["wall-clock rate"] == "–" and rows[-1]["setup"].startswith("not available")
+
+
+def test_sem_bars_of_a_nonnegative_metric_stay_above_zero():
+    from navlit.nav.metrics import summarize
+
+    rng = np.random.default_rng(0)
+    samples = [rng.exponential(1.0, 5), np.array([0, 0, 0, 7.0]), np.array([3.0]), rng.lognormal(0, 2, 100)]
+    for a in samples:
+        s = summarize([{"latency_1_gt_1": v} for v in a], keys=("latency_1_gt_1",))
+        e = plots.sem(s, "latency_1_gt_1")
+        assert e == pytest.approx(a.std() / np.sqrt(len(a)))
+        assert s["mean"]["latency_1_gt_1"] - e >= -1e-12
+    assert a.mean() - a.std() < 0  # where mean ± std would leave the range
+    # undefined metric (no two-hit episode): no bar
+    assert plots.sem({"mean": {"k": None}, "std": {"k": None}, "n": {"k": 0}}, "k") == 0.0
+    # the Fig 5.5 helper draws exactly these bars
+    row = {"mean": {"latency_1_gt_1": 1.0}, "std": {"latency_1_gt_1": 2.0}, "n": {"latency_1_gt_1": 4}}
+    fig = plots.plot_training_maps({"as trained": {1: row, 10: row}}, keys=("latency_1_gt_1",))
+    (bars,) = fig.axes[0].containers[0].lines[2]
+    assert np.allclose([seg[:, 1] for seg in bars.get_segments()], [[0.0, 2.0], [0.0, 2.0]])  # 1 ± 2/√4
+
+
+def test_stage1_map_rows_put_each_map_beside_its_baselines():
+    def row(agent, kind, m, hits, run=None):
+        r = _row(agent, kind, 1, "train_map", [m], 1 if kind == "trained" else None)
+        r["mean"]["goal_hits"], r["std"]["goal_hits"], r["run"] = hits, 0.5, run
+        return r
+
+    stages = {"rows": [row("NavA3C+D1D2L", "trained", 91, 6.0, "stage1_m0091"),
+                       row("NavA3C+D1D2L", "trained", 138, 1.0, "stage1_m0138"),
+                       row("NavA3C+D1D2L", "trained", 91, 0.0, "stage1_m0091_lr1e-4"),
+                       *[row("wall-follower", "baseline", m, 2.0) for m in (91, 138, 154)],
+                       *[row("oracle", "baseline", m, 10.0) for m in (91, 138, 154)]]}
+    t = plots.stage1_map_rows(stages, keys=("goal_hits",))
+    assert [(r["map"], r["run"]) for r in t] == [("map 91", "stage1_m0091"), ("map 138", "stage1_m0138")]
+    assert t[0]["ours: goal hits"] == "6.00 ± 0.50" and t[1]["oracle: goal hits"] == "10.00 ± 0.50"
+    s = plots.stage1_map_sentence(stages)
+    assert "on 2 static maps (10 env steps per run)" in s and "3.5 times" in s
+    assert "wall follower on 1 of the 2 maps and at least half the oracle's on 1." in s
+    assert "No stage-1 run" in plots.stage1_map_sentence({"rows": stages["rows"][3:]})

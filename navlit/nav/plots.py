@@ -34,7 +34,7 @@ from .metrics import METRICS
 
 __all__ = ["METRIC_LABELS", "AGENT_STYLE", "record_episode", "top_view", "show_trajectory",
            "show_mazes", "show_attention", "maze_stats", "draw_network", "layer_rows", "stage_rows",
-           "metric_rows", "mean_std", "plot_stages", "plot_training_maps", "plot_learning_curves",
+           "metric_rows", "mean_std", "sem", "stage1_map_rows", "stage1_map_sentence", "plot_stages", "plot_training_maps", "plot_learning_curves",
            "plot_history", "exploitation_verdict", "verdict_sentence", "verdict_report", "THESIS_PLANNING",
            "RESULT_FILES", "THESIS_STEPS", "load_results", "stage_label", "condition_label",
            "find_checkpoint", "placeholder", "central_share", "status_sentence", "stage_sentences",
@@ -381,9 +381,21 @@ def _defined(summary: dict, key: str, min_n: int) -> bool:
     return n is None or key not in ("latency_1_gt_1", "distance_inefficiency") or int(n) >= min_n
 
 
+def sem(summary: dict, key: str) -> float:
+    """Standard error of the mean of one metric of an evaluation dict: std / √n (population std,
+    n = episodes where the metric is defined; 0 where undefined). For a metric that is never
+    negative, mean − sem ≥ 0 (the population std of n values ≥ 0 is at most mean·√(n−1)), so
+    error bars of ± sem stay in range where ± std need not (Latency 1:>1, goal hits)."""
+    s = _num(summary["std"].get(key), 0.0)
+    n = (summary.get("n") or {}).get(key)
+    n = int(n) if n is not None else int(summary.get("episodes") or 1)
+    return s / np.sqrt(n) if n > 0 and np.isfinite(s) else 0.0
+
+
 def plot_stages(per_stage: dict, keys=METRICS, min_n: int = 3):
-    """Fig 5.4: for every stage (rows of panels) and metric (columns), the mean ± std over the
-    episodes on each map (one group of horizontal bars per map id, one bar per agent).
+    """Fig 5.4: for every stage (rows of panels) and metric (columns), the mean over the episodes
+    on each map ± its standard error (:func:`sem`; one group of horizontal bars per map id, one bar
+    per agent).
 
     Parameters
     ----------
@@ -414,7 +426,7 @@ def plot_stages(per_stage: dict, keys=METRICS, min_n: int = 3):
                 by_map = per_stage[s][agent]
                 m = np.array([_num(by_map[mp]["mean"].get(k)) if mp in by_map and _defined(by_map[mp], k, min_n)
                               else np.nan for mp in maps])
-                e = np.array([_num(by_map[mp]["std"].get(k), 0.0) if mp in by_map else 0.0 for mp in maps])
+                e = np.array([sem(by_map[mp], k) if mp in by_map else 0.0 for mp in maps])
                 yy = y - 0.4 + h * (a_i + 0.5)
                 bars = ax.barh(yy, np.nan_to_num(m), xerr=np.where(np.isfinite(m), e, 0), height=h * 0.9,
                                color=st["color"], error_kw=dict(lw=0.7, capsize=1.2), label=st["label"])
@@ -437,8 +449,8 @@ def _num(v, default=float("nan")) -> float:
 
 
 def plot_training_maps(curves: dict, references: dict | None = None, keys=METRICS):
-    """Fig 5.5: each metric (mean ± std over the episodes on the unseen maps) against the number
-    of training maps, one line per condition.
+    """Fig 5.5: each metric (mean over the episodes on the unseen maps ± its standard error,
+    :func:`sem`) against the number of training maps, one line per condition.
 
     Parameters
     ----------
@@ -454,7 +466,7 @@ def plot_training_maps(curves: dict, references: dict | None = None, keys=METRIC
         for c, (cond, by_n) in enumerate(curves.items()):
             ns = sorted(by_n)
             m = np.array([_num(by_n[n]["mean"].get(k)) for n in ns])
-            e = np.array([_num(by_n[n]["std"].get(k), 0.0) for n in ns])
+            e = np.array([sem(by_n[n], k) for n in ns])
             off = 1.0 + 0.04 * (c - (len(curves) - 1) / 2)  # small horizontal offsets (log axis)
             ax.errorbar(np.array(ns) * off, m, yerr=e, marker="o", ms=4, capsize=2, lw=1.2,
                         color=colors[c % len(colors)], label=cond)
@@ -603,18 +615,64 @@ def stage_panels(stages: dict) -> dict:
     n5 = max((r["n_train_maps"] or 0 for r in stages["rows"] if r["kind"] == "trained" and r["stage"] == 5),
              default=None)
     rows = sorted(stages["rows"], key=lambda r: (r["stage"], order.get(r["agent"], 9)))
-    owner: dict = {}  # (stage, agent) -> the first run shown under the agent's own name
+    owner: dict = {}  # (stage, agent, maps) -> the first run shown under the agent's own name
     for r in rows:
         label = stage_label(r["stage"], n5 if r["stage"] == 5 else None)
         agent = r["agent"]
         if r["kind"] == "trained":
-            first = owner.setdefault((r["stage"], agent), r["run"])
-            if first != r["run"]:  # a second run of the same stage (another learning rate, ...)
+            first = owner.setdefault((r["stage"], agent, tuple(m["map"] for m in r["maps"])), r["run"])
+            if first != r["run"]:  # a second run of the same stage on the same map (another learning rate, ...)
                 agent = f"{agent} [{r['run']}]"
         maps = out.setdefault(label, {}).setdefault(agent, {})
         for m in r["maps"]:
             maps[_map_label(m["map"])] = m
     return out
+
+
+def stage1_map_rows(stages: dict, keys=("reward", "goal_hits", "distance_inefficiency")) -> list[dict]:
+    """Stage 1 (static goal and spawn) on each static map with a trained run, from ``stages.json``:
+    ours (the first run on the map; a second one, e.g. another learning rate, is left out), the
+    wall follower and the oracle on the same map, ``mean ± std`` over the episodes, in run order."""
+    rows = [r for r in stages["rows"] if r["stage"] == 1 and r["eval_set"] == "train_map"]
+    base = {(r["agent"], r["maps"][0]["map"]): r for r in rows if r["kind"] == "baseline"}
+    out, seen = [], set()
+    for r in (r for r in rows if r["kind"] == "trained"):
+        mp = r["maps"][0]["map"]
+        if mp in seen:
+            continue
+        seen.add(mp)
+        row = {"map": _map_label(mp), "run": r["run"], "env steps": r["env_steps"]}
+        for who, agent in (("ours", None), ("wall follower", "wall-follower"), ("oracle", "oracle")):
+            src = r if agent is None else base.get((agent, mp))
+            for k in keys:
+                row[f"{who}: {METRIC_LABELS.get(k, k)}"] = mean_std(src, k) if src else "–"
+        out.append(row)
+    return out
+
+
+def stage1_map_sentence(stages: dict) -> str:
+    """How stage 1 went over the static maps: the mean goal hits per episode of ours, the wall
+    follower and the oracle over the maps with a trained run, and on how many maps ours has more
+    goal hits than the wall follower and at least half the oracle's."""
+    rows = [r for r in stages["rows"] if r["stage"] == 1 and r["eval_set"] == "train_map"]
+    base = {(r["agent"], r["maps"][0]["map"]): r for r in rows if r["kind"] == "baseline"}
+    ours = {}
+    for r in rows:
+        if r["kind"] == "trained":
+            ours.setdefault(r["maps"][0]["map"], r)
+    trios = [(_num(r["mean"]["goal_hits"]), _num(base[("wall-follower", mp)]["mean"]["goal_hits"]),
+              _num(base[("oracle", mp)]["mean"]["goal_hits"]))
+             for mp, r in ours.items() if ("wall-follower", mp) in base and ("oracle", mp) in base]
+    if not trios:
+        return "No stage-1 run has been evaluated next to the wall follower and the oracle yet."
+    g = np.array(trios)
+    beat, half = int((g[:, 0] > g[:, 1]).sum()), int((g[:, 0] >= 0.5 * g[:, 2]).sum())
+    steps = sorted({int(r["env_steps"]) for r in ours.values()})
+    span = f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}–{steps[-1]:,}"
+    return (f"Stage 1 on {len(g)} static maps ({span} env steps per run): ours hits the goal "
+            f"{g[:, 0].mean():.1f} times per episode on average over the maps, the wall follower "
+            f"{g[:, 1].mean():.1f}, the oracle {g[:, 2].mean():.1f}; ours has more goal hits than the wall "
+            f"follower on {beat} of the {len(g)} maps and at least half the oracle's on {half}.")
 
 
 def unseen_curves(unseen: dict) -> tuple[dict, dict]:
