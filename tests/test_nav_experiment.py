@@ -2,6 +2,7 @@
 train + collect in quick mode, and the run specs of §5.4.1 (navlit/nav/protocols.py)."""
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -138,6 +139,13 @@ def test_collect_keeps_the_rows_of_a_run_whose_folder_is_gone(tmp_path):
     # the training command's curves.json keeps the run too
     protocols.write_curves(tmp_path / "new_root", out, full=False)
     assert json.loads((out / "curves.json").read_text())["runs"]["stage5_n10"]["history"] == run["history"]
+    # without its run folder but with the copy collect kept (run_root/_collected), the run is evaluated again
+    shutil.rmtree(runs / "stage5_n10")
+    protocols.collect(runs, out, full=False, echo=False)
+    again = json.loads((out / "unseen.json").read_text())
+    assert trained(again) == trained(before["unseen"])  # evaluated (cached), not carried
+    assert json.loads((out / ("unseen.json" + SIDECAR_SUFFIX)).read_text())["carried_over"] == {
+        "stage5_n10": {"curves.json": origin["stage5_n10"]["curves.json"]}}  # only the run entry, with history
 
 
 def test_baselines_only_collect_needs_no_checkpoint(tmp_path):

@@ -264,7 +264,7 @@ def run_summary(spec: RunSpec, ck: dict | None, history: bool = True) -> dict:
          "config": ck["config"] if ck else None, "env_config": spec.env_config().to_dict(),
          "checkpoint": None}  # set by collect() where it copies the checkpoint into the results
     if history:
-        d["history"] = list(run["history"])
+        d["history"] = list(run.get("history", []))  # a slim copy (_copy_slim) has none
     return d
 
 
@@ -400,15 +400,22 @@ class _Carried:
         self.origins.setdefault(name, {})[f"{f}.json"] = before or {
             k: prov.get(k) for k in ("git_commit", "date", "command")}
 
-    def run(self, name: str) -> dict | None:
-        """The run's entry of the first file that lists it as trained (curves.json holds the
-        history), or None."""
+    def peek(self, name: str) -> tuple | None:
+        """(file, entry) of the first file that lists run ``name`` as trained (curves.json holds
+        the history), or None."""
         for f in self.FILES:
             runs = self.files.get(f, ({}, {}))[0].get("runs", {})
             if runs.get(name, {}).get("env_steps"):
-                self._use(name, f)
-                return {**runs[name], "carried_over": True}
+                return f, runs[name]
         return None
+
+    def run(self, name: str) -> dict | None:
+        """The run's entry (:meth:`peek`), marked carried over, or None."""
+        found = self.peek(name)
+        if found is None:
+            return None
+        self._use(name, found[0])
+        return {**found[1], "carried_over": True}
 
     def rows(self, f: str, name: str, **match) -> list[dict]:
         """The "trained" rows of run ``name`` in ``f``.json (with the given label values), in file order."""
@@ -448,14 +455,18 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
     for spec in specs:
         path = find_checkpoint(run_root, spec.name)
         ck = _load(path) if path is not None else None
-        summaries[spec.name] = run_summary(spec, ck) if ck is not None else (carried.run(spec.name) or run_summary(spec, None))
-        if baselines_only:
-            continue
-        if spec.name not in evaluated:  # keep the checkpoint collected before (its evaluations are cached)
-            path = _collected(run_root, spec.name)
-            ck = _load(path) if path.exists() else None
         if ck is not None:
-            found[spec.name] = (spec, path, ck)
+            summaries[spec.name] = run_summary(spec, ck)
+        if not baselines_only:
+            if spec.name not in evaluated or ck is None:  # the checkpoint collected before (evaluations cached)
+                path = _collected(run_root, spec.name)
+                ck = _load(path) if path.exists() else None
+            if ck is not None:
+                found[spec.name] = (spec, path, ck)
+        if spec.name not in summaries:  # no run folder: the entry of the files in out, if it fits
+            prev = carried.peek(spec.name)
+            fits = prev is not None and (ck is None or prev[1]["env_steps"] == int(ck["run"]["env_steps"]))
+            summaries[spec.name] = carried.run(spec.name) if fits else run_summary(spec, ck)
     for name, (spec, _, _) in found.items():
         if in_book(spec):
             summaries[name]["checkpoint"] = f"checkpoints/{name}.pt"
