@@ -10,7 +10,10 @@ Each run trains NavA3C+D1D2L with A2C (navlit.nav.a2c) in its own folder under -
 checkpoints after every episode of its 16 envs. --collect evaluates every checkpoint found and
 the scripted baselines (random, wall follower, oracle) and writes book/results/nav/ (with --full;
 else _build/results/nav/): stages.json, unseen.json, planning.json, curves.json, baselines.json
-and checkpoints/<run>.pt. Without --full and without --collect a tiny version trains and collects.
+and checkpoints/<run>.pt. A run whose folder is gone (and that has no copy in <run-root>/_collected)
+keeps its rows and run entry from the files already in the output folder, copied verbatim and
+marked "carried_over" (their origin in the provenance). Without --full and without --collect a
+tiny version trains and collects.
 
 Evaluate any agent on any folder of DeepMind Lab entity layers (prints one JSON object):
 
