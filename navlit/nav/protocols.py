@@ -17,7 +17,8 @@ evaluation (§5.4.2, §5.5, §5.5.1) and the collection into ``book/results/nav/
   ``stages.json``, ``unseen.json``, ``planning.json``, ``curves.json``, ``baselines.json`` and
   slim checkpoint copies ``checkpoints/<run>.pt`` (:func:`in_book` runs) with provenance (format:
   ``notes/nav_results_format.md``). Evaluations are cached per checkpoint step count under
-  ``run_root/_eval``, so collecting again only evaluates what changed.
+  ``run_root/_eval``, so collecting again only evaluates what changed; a run with no checkpoint
+  left keeps its rows from the files already in ``out`` (copied verbatim, ``"carried_over"``).
 * :func:`evaluate_cli` — ``python -m navlit.experiments nav --evaluate``: any agent on any folder
   of DeepMind Lab entity layers.
 
