@@ -4,12 +4,13 @@ The roots of ``f`` in ``[lo, hi]`` are separated by the roots of ``f'`` there, w
 separated by those of ``f''``, and so on down to a quadratic (solved in closed form). Going back
 up, ``f^(k)`` is monotonic between consecutive roots of ``f^(k+1)``, so each such piece holds at
 most one root, found by a safeguarded iteration (bisection whenever a step would leave the
-bracket or fails to halve). The step is Chebyshev's, (f/f')(1 + f f''/(2 f'²)) — cubic
-convergence for one division more than Newton's, with f'' from the same Horner pass — and
-falls back to Newton's where its correction is large, so that a small step always means a
-nearby root. Each piece starts at the root of a local model: the secant; the quadratic with zero
+bracket or fails to halve). The step is the series of the root of the local cubic Taylor
+model, u(1 + c₂u + (2c₂² − c₃)u²) with u = f/f', c₂ = f''/(2f'), c₃ = f'''/(6f') — fourth-order
+convergence for one division, with f'' and f''' from the same Horner pass — truncated to
+Chebyshev's u(1 + c₂u) or to Newton's u where its corrections are large, so that a small step
+always means a nearby root. Each piece starts at the root of a local model: the secant; the quadratic with zero
 slope at a critical end; the cubic Hermite with zero slopes at both ends (one Newton step on
-3s² − 2s³ = r instead of its trigonometric solution). About three evaluations per root, no
+3s² − 2s³ = r instead of its trigonometric solution). Two to three evaluations per root, no
 complex arithmetic, and exact isolation: ~1 µs for a degree-8 polynomial, where a
 companion-matrix eigenvalue solve costs ~20 µs in numba.
 
@@ -31,6 +32,11 @@ import numpy as np
 __all__ = ["real_roots", "real_roots_reference", "root_bound"]
 
 _MAXDEG = 16
+#: :func:`real_roots`' stopping steps (relative): roots to full precision (the step converges
+#: with order four, so the last step's error is ~step⁴); critical points of the derivatives only
+#: bracket the next level, where an error δ changes f at the critical point by ~f''δ²/2 (f' = 0
+#: there): 1e-5 leaves δ far below rounding level
+ROOT_STEP, CRIT_STEP = 1e-8, 1e-5
 _FM = {"contract"}   # fused multiply-add only (no NaN/inf or reassociation assumptions)
 
 
@@ -56,16 +62,18 @@ def _horner2(D, k, n, x):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FM)
-def _horner3(D, k, n, x):
-    """(f(x), f'(x), f''(x)/2) in one pass."""
+def _horner4(D, k, n, x):
+    """(f(x), f'(x), f''(x)/2, f'''(x)/6) in one pass."""
     p = D[k, n]
     d = 0.0
     dd = 0.0
+    ddd = 0.0
     for i in range(n - 1, -1, -1):
+        ddd = ddd * x + dd
         dd = dd * x + d
         d = d * x + p
         p = p * x + D[k, i]
-    return p, d, dd
+    return p, d, dd, ddd
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FM)
@@ -91,9 +99,12 @@ def _split(a, b):
 @numba.njit(cache=True, inline="always", fastmath=_FM)
 def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
     """The root of f = D[k] (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
-    Chebyshev's (or Newton's) step, bisecting whenever it would leave the bracket or fails to
+    the fourth-order (or Chebyshev's, or Newton's) step, bisecting whenever it would leave the bracket or fails to
     halve the step (Numerical Recipes' rtsafe). Stops after a step smaller than ``step_tol``·|x|
-    (the result is then accurate to about step_tol² or better).
+    (the result is then accurate to about step_tol⁴ where the fourth-order step was taken,
+    step_tol² where only Newton's). A step may land on the bracket's end (that end is then the
+    root to rounding): excluding the ends made every converged root cost a bisection and
+    another evaluation.
 
     Starts at the root of a local model: the secant when neither end is critical; when one end
     is a critical point (``flat_a``/``flat_b``: f' = 0 there) the quadratic with zero slope there;
@@ -119,7 +130,7 @@ def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
         a, b = b, a
     dxold = abs(b - a)
     dx = dxold
-    f, df, h = _horner3(D, k, n, x)
+    f, df, h, g = _horner4(D, k, n, x)
     for _ in range(200):
         if f == 0.0:
             return x
@@ -128,15 +139,19 @@ def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
         else:
             b = x
         lo, hi = min(a, b), max(a, b)
-        # Chebyshev's step (f/f')(1 + f f''/(2 f'²)) (cubic convergence, one division) where its
-        # correction to Newton's is small (near the root); Newton's where not, so that a small
-        # step always means a nearby root
+        # the cubic model's step u(1 + c₂u + (2c₂² − c₃)u²) (order four, one division) where its
+        # corrections to Newton's u are small (near the root); Chebyshev's u(1 + c₂u) or Newton's
+        # where not, so that a small step always means a nearby root
         inv = 1.0 / df if df != 0.0 else 0.0
         step = f * inv
         corr = step * h * inv
         if abs(corr) < 0.5:
-            step = step * (1.0 + corr)
-        newton_ok = df != 0.0 and lo < x - step < hi and abs(2.0 * step) <= abs(dxold)
+            corr3 = step * step * g * inv
+            if abs(corr3) < 0.5:
+                step = step * (1.0 + corr + 2.0 * corr * corr - corr3)
+            else:
+                step = step * (1.0 + corr)
+        newton_ok = df != 0.0 and lo <= x - step <= hi and abs(2.0 * step) <= abs(dxold)
         dxold = dx
         if newton_ok:
             dx = step
@@ -149,7 +164,7 @@ def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
             x = xn
         if hi - lo <= 4e-16 * max(abs(lo), abs(hi)):
             return x
-        f, df, h = _horner3(D, k, n, x)
+        f, df, h, g = _horner4(D, k, n, x)
     return x
 
 
@@ -160,21 +175,22 @@ def _real_roots(coef, lo, hi, out, tangent_tol=1e-11):
     W = np.empty((m + 2, m + 1))   # n = m - 1: rows 0..n, n+1, n+2; n+2 columns
     for i in range(m):
         W[0, i] = coef[i]
-    k = _roots_table(W, m - 1, lo, hi, tangent_tol)
+    k = _roots_table(W, m - 1, lo, hi, tangent_tol, ROOT_STEP, CRIT_STEP)
     for j in range(k):
         out[j] = W[m, j]
     return k
 
 
 @numba.njit(cache=True, fastmath=_FM)
-def _roots_table(W, n, lo, hi, tangent_tol):
+def _roots_table(W, n, lo, hi, tangent_tol, root_step, crit_step):
     """Roots in [lo, hi] of the polynomial with ascending coefficients W[0, 0..n]; returns how
     many; they are left sorted in W[n + 1, :count] (n as given, before dropping zero leading
     coefficients). W (≥ n+3 rows, ≥ n+2 columns) is the work
     table: rows 0..n the derivatives (row k = f⁽ᵏ⁾, degree n − k), rows n+1, n+2 the current and
     next level's points — one array, indexed rather than sliced, so that the compiled loop does
     no reference counting. A critical point where |f| ≤ ``tangent_tol`` · Σ|cᵢ||x|ⁱ is returned
-    as a (double) root."""
+    as a (double) root. The iterations stop after a step below ``root_step``·|x| for the roots
+    and ``crit_step``·|x| for the critical points of the derivatives (see :data:`CRIT_STEP`)."""
     P, NP = n + 1, n + 2          # rows of the current and the next level's points (of the given n)
     while n > 0 and W[0, n] == 0.0:
         n -= 1
@@ -221,7 +237,8 @@ def _roots_table(W, n, lo, hi, tangent_tol):
                     W[NP, nn] = a
                     nn += 1
             elif fb != 0.0 and (fa < 0.0) != (fb < 0.0):
-                W[NP, nn] = _safe_newton(W, k, deg, a, b, fa, fb, j > 0, j < npts, 1e-8 if k == 0 else 1e-5)
+                W[NP, nn] = _safe_newton(W, k, deg, a, b, fa, fb, j > 0, j < npts,
+                                         root_step if k == 0 else crit_step)
                 nn += 1
             elif k == 0 and j < npts and abs(fb) <= tangent_tol * _horner_abs(W, k, deg, b):
                 # tangent (double) root at a critical point

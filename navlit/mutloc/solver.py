@@ -63,7 +63,7 @@ import numpy as np
 from . import _octic
 from .geometry import bearings, check_intrinsics
 from .orientation import _arun3_t
-from .roots import _root_bound, _roots_table
+from .roots import CRIT_STEP, ROOT_STEP, _root_bound, _roots_table
 
 __all__ = ["Candidate", "Candidates", "BatchSolution", "pose_sensitivity", "NoValidRootError", "Octic", "octic", "solve", "solve_batch",
            "refine", "reprojection_error", "triples", "split_name"]
@@ -235,6 +235,8 @@ NEWTON_ITERS = 40      # Newton's method on (3.12) converges linearly near a dou
 TANGENT_TOL = 1e-4     # a critical point of the octic with |f| below this (relative) is tried as a double root
 BOUND_TOL = 1e-6       # |f| this small (relative) at a law-of-sines bound: also start Newton there
 LOOSE_TOL = 1e-7       # fallback: Newton residual accepted (relative) when no candidate passes at 1e-10
+OCTIC_ROOT_STEP = 1e-8   # the octic's roots only start Newton on (3.12) (_solve3): stop at steps below this (relative)
+OCTIC_CRIT_STEP = 3e-3   # critical points only bracket the next level (see navlit.mutloc.roots.CRIT_STEP)
 MAX_OFF_AXIS_DEG = 85.0   # a pixel whose bearing is farther off the optical axis is outside any pinhole image
 _MAX_TAN2 = float(np.tan(np.radians(MAX_OFF_AXIS_DEG)) ** 2)
 
@@ -424,12 +426,12 @@ def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, loose, out, W):
     if tmpl == 0:
         for k in range(9):
             W[0, k] = c[k]
-        nr = _roots_table(W, 8, lo, hi, TANGENT_TOL)
+        nr = _roots_table(W, 8, lo, hi, TANGENT_TOL, OCTIC_ROOT_STEP, OCTIC_CRIT_STEP)
     else:
         # P3P: the octic has only even powers (γ → −γ solves it too), a quartic in u = γ₁²
         for k in range(5):
             W[0, k] = c[2 * k]
-        nr = _roots_table(W, 4, lo * lo, hi * hi, TANGENT_TOL)
+        nr = _roots_table(W, 4, lo * lo, hi * hi, TANGENT_TOL, ROOT_STEP, CRIT_STEP)
     P = 9 if tmpl == 0 else 5        # the row _roots_table leaves the roots in: degree + 1
     n = 0
     for r in range(nr):
