@@ -294,6 +294,13 @@ def test_bench_sentence_reads_targets_loads_and_the_faster_trainer():
     prov = {"date": "2026-12-16T20:00:00+00:00", "machine": {"cores": 2, "cpu": "AMD EPYC", "load_avg_1m": 4.0}}
     text = plots.bench_sentence(_bench(peer=4_000.0), prov)
     assert "at a load average of 3.0–5.0" in text and "on 2 cores (AMD EPYC)" in text
+    assert "other jobs shared the cores" in text and "than on an idle machine" in text
+    quiet = _bench(peer=4_000.0)
+    for row in quiet["rows"]:
+        if "load_avg_1m" in row:
+            row["load_avg_1m"] = 0.5
+    assert "at a load average of 0.5, i.e. on an otherwise idle machine." in plots.bench_sentence(quiet, prov)
+    assert "other jobs shared" not in plots.bench_sentence(quiet, prov)
     assert "30,000 frames/s wall clock (40,000 per CPU second): it meets the 20,000 frames/s target" in text
     assert ("navlit is 7.5× the fastest peer (vizdoom) on the wall clock and 10.0× per CPU second: it meets the 5× "
             "target on the wall clock and meets it per CPU second.") in text

@@ -1205,9 +1205,12 @@ def bench_sentence(bench: dict, prov: dict) -> str:
         c = row.get("cpu_rate")
         return (f"{row['value']:,.0f}{unit} wall clock" + (f" ({c:,.0f} per CPU second)" if c else ""))
 
+    busy = bool(loads) and max(loads) >= float(mach.get("cores") or 1)  # at least one other busy process per core
     parts = [f"Measured on {prov.get('date', '?')[:10]} on {mach.get('cores', '?')} cores ({mach.get('cpu', '?')}) "
-             f"at a load average of {load} — other sessions' jobs share the cores, so the wall-clock rates are "
-             "lower than on an idle machine and the per-CPU-second rates are the steadier numbers."]
+             f"at a load average of {load}"
+             + (" — other jobs shared the cores, so the wall-clock rates are lower than on an idle machine and the "
+                "per-CPU-second rates are the steadier numbers." if busy else
+                ", i.e. on an otherwise idle machine.")]
     env = r.get("env_fps", {})
     t_env = env.get("target", 20_000)
     cpu_ok = None if env.get("cpu_rate") is None else env["cpu_rate"] >= t_env
