@@ -109,15 +109,16 @@ def _stage5_runs(budgets: dict, **kw) -> dict:
 #: The full runs, in priority order (the order :func:`plan` and the run queue use): a stage-1 run
 #: on one static map (does the agent learn at all?), stage 5 on 1000 maps (the thesis' unseen-map
 #: claim), stage 5 on 100, 10, 1 maps, stages 2–4 on the same static map, stage 5 on 500 maps.
-#: Budgets fit two shared CPU cores over three working sessions (≈ 400–1200 env steps/s), i.e.
-#: 0.3–4 % of the thesis' 1e8; the queue script raises them in rounds, so every run gets a checkpoint
-#: early. Stage 1 also runs on the other 9 of the 10 chosen static maps (300k steps each).
+#: Budgets fit two CPU cores over a few working sessions (≈ 1,000–2,300 env steps/s per core), i.e.
+#: 0.3–4.5 % of the thesis' 1e8: stages 2–4 and stage 5 on 1–500 maps 1.536M steps each (80 episodes
+#: of 16 envs, the same as stage 1 on map 91), stage 5 on 1000 maps 4M. Stage 1 also runs on the
+#: other 9 of the 10 chosen static maps (300k steps each).
 RUNS: dict[str, RunSpec] = {}
 _S = STATIC_MAP_IDS[0]
 RUNS.update({f"stage1_m{_S:04d}": RunSpec(f"stage1_m{_S:04d}", 1, 1, (_S,), 1_500_000)})
-RUNS.update(_stage5_runs({1000: 4_000_000, 100: 300_000, 10: 300_000, 1: 300_000}))
-RUNS.update({f"stage{k}_m{_S:04d}": RunSpec(f"stage{k}_m{_S:04d}", k, 1, (_S,), 300_000) for k in (2, 3, 4)})
-RUNS.update(_stage5_runs({500: 300_000}))
+RUNS.update(_stage5_runs({1000: 4_000_000, 100: 1_536_000, 10: 1_536_000, 1: 1_536_000}))
+RUNS.update({f"stage{k}_m{_S:04d}": RunSpec(f"stage{k}_m{_S:04d}", k, 1, (_S,), 1_536_000) for k in (2, 3, 4)})
+RUNS.update(_stage5_runs({500: 1_536_000}))
 RUNS.update({f"stage1_m{m:04d}": RunSpec(f"stage1_m{m:04d}", 1, 1, (m,), 300_000) for m in STATIC_MAP_IDS[1:3]})
 RUNS[f"stage1_m{_S:04d}_lr1e-4"] = RunSpec(f"stage1_m{_S:04d}_lr1e-4", 1, 1, (_S,), 307_200, lr=1e-4)
 RUNS.update({f"stage1_m{m:04d}": RunSpec(f"stage1_m{m:04d}", 1, 1, (m,), 300_000) for m in STATIC_MAP_IDS[3:10]})
