@@ -467,6 +467,31 @@ def test_real_roots_of_a_close_pair_and_a_cluster():
         np.testing.assert_allclose(got, roots, rtol=tol)
 
 
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_real=st.integers(1, 7))
+def test_octic_root_finder_at_the_solvers_step_tolerances(seed, n_real):
+    """The solver's root finder (critical points only to OCTIC_CRIT_STEP, Taylor starts at
+    critical ends) finds the roots in [lo, hi] of degree-8 polynomials as the companion matrix does."""
+    from navlit.mutloc import roots as RT, solver as SV
+
+    rng = np.random.default_rng(seed)
+    roots = np.sort(rng.uniform(0.5, 4.0, n_real))
+    poly = np.poly(roots) if n_real % 2 == 0 else np.polymul(np.poly(roots), [1.0, -6.0])   # 6: outside
+    while len(poly) < 9:   # complex pairs fill up to degree 8
+        a, b = rng.uniform(0.0, 5.0), rng.uniform(0.05, 2.0)
+        poly = np.polymul(poly, [1.0, -2 * a, a * a + b * b])
+    coef = poly[::-1] * rng.uniform(0.5, 3.0)
+    W = np.zeros((SV.ROOT_ROWS, 10))
+    W[0, :9] = coef
+    k = RT._roots_table(W, 8, 0.25, 4.5, 1e-11, SV.OCTIC_ROOT_STEP, SV.OCTIC_CRIT_STEP)
+    ref = M.real_roots_reference(coef, 0.25, 4.5)
+    if np.min(np.diff(roots), initial=1.0) > 1e-3:
+        assert k == n_real == len(ref)
+        np.testing.assert_allclose(W[9, :k], roots, atol=1e-6)
+        np.testing.assert_allclose(W[9, :k], M.real_roots(coef, 0.25, 4.5), atol=1e-6)
+    assert np.all((W[9, :k] >= 0.25) & (W[9, :k] <= 4.5)) and np.all(np.diff(W[9, :k]) >= 0)
+
+
 def test_real_roots_double_root_and_bad_input():
     np.testing.assert_allclose(M.real_roots([1.0, -2.0, 1.0]), [1.0])
     np.testing.assert_allclose(M.real_roots([4.0, 0.0, -5.0, 0.0, 1.0]), [-2, -1, 1, 2])   # (x²−1)(x²−4)

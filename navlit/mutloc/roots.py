@@ -6,12 +6,14 @@ up, ``f^(k)`` is monotonic between consecutive roots of ``f^(k+1)``, so each suc
 most one root, found by a safeguarded iteration (bisection whenever a step would leave the
 bracket or fails to halve). The step is the series of the root of the local cubic Taylor
 model, u(1 + c₂u + (2c₂² − c₃)u²) with u = f/f', c₂ = f''/(2f'), c₃ = f'''/(6f') — fourth-order
-convergence for one division, with f'' and f''' from the same Horner pass — truncated to
-Chebyshev's u(1 + c₂u) or to Newton's u where its corrections are large, so that a small step
-always means a nearby root. Each piece starts at the root of a local model: the secant; the quadratic with zero
-slope at a critical end; the cubic Hermite with zero slopes at both ends (one Newton step on
-3s² − 2s³ = r instead of its trigonometric solution). Two to three evaluations per root, no
-complex arithmetic, and exact isolation: ~1 µs for a degree-8 polynomial, where a
+convergence for one division, f'' and f''' from the same Horner pass — truncated to Chebyshev's
+u(1 + c₂u) or Newton's u where its corrections are large, so that a small step always means a
+nearby root. Each piece starts at the root of a local model: at a critical end the Taylor
+quadratic there, f + (f''/2) s² (f'' from the evaluation the bracket needs anyway; the nearer
+one when both ends are critical); else the secant, the quadratic with zero slope at a critical
+end, or the cubic Hermite with zero slopes at both ends (one Newton step on 3s² − 2s³ = r
+instead of its trigonometric solution). Two to three evaluations per root, no complex
+arithmetic, and exact isolation: under 1 µs for a degree-8 polynomial, where a
 companion-matrix eigenvalue solve costs ~20 µs in numba.
 
 A critical point where ``|f|`` is at rounding level is returned as a (double) root — the
@@ -62,6 +64,19 @@ def _horner2(D, k, n, x):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FM)
+def _horner3(D, k, n, x):
+    """(f(x), f'(x), f''(x)/2) in one pass."""
+    p = D[k, n]
+    d = 0.0
+    dd = 0.0
+    for i in range(n - 1, -1, -1):
+        dd = dd * x + d
+        d = d * x + p
+        p = p * x + D[k, i]
+    return p, d, dd
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FM)
 def _horner4(D, k, n, x):
     """(f(x), f'(x), f''(x)/2, f'''(x)/6) in one pass."""
     p = D[k, n]
@@ -97,7 +112,7 @@ def _split(a, b):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FM)
-def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
+def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol, ha, hb):
     """The root of f = D[k] (degree n) in [a, b], where f(a), f(b) differ in sign and f is monotonic:
     the fourth-order (or Chebyshev's, or Newton's) step, bisecting whenever it would leave the bracket or fails to
     halve the step (Numerical Recipes' rtsafe). Stops after a step smaller than ``step_tol``·|x|
@@ -106,9 +121,11 @@ def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
     root to rounding): excluding the ends made every converged root cost a bisection and
     another evaluation.
 
-    Starts at the root of a local model: the secant when neither end is critical; when one end
-    is a critical point (``flat_a``/``flat_b``: f' = 0 there) the quadratic with zero slope there;
-    when both are, the cubic Hermite interpolant with zero end slopes, f(a) + (f(b) − f(a))(3s² − 2s³)."""
+    Starts at the root of a local model: at a critical end (``flat_a``/``flat_b``: f' = 0 there,
+    ``ha``/``hb`` = f''/2 there) its Taylor quadratic f + h s², the nearer of the two when both
+    ends are critical; otherwise (or when that root is not inside) the secant, the quadratic
+    through f(a), f(b) with zero slope at the critical end, or the cubic Hermite interpolant with
+    zero end slopes, f(a) + (f(b) − f(a))(3s² − 2s³)."""
     r = fa / (fa - fb)
     if flat_a and flat_b:
         # 3s² − 2s³ = r: start at the root of its quadratic model at the nearer end, one Newton step
@@ -124,6 +141,15 @@ def _safe_newton(D, k, n, a, b, fa, fb, flat_a, flat_b, step_tol):
         x = b - (b - a) * np.sqrt(1.0 - r)
     else:
         x = a + (b - a) * r
+    # the Taylor quadratics at critical ends: accurate near their end, where the interpolants are not
+    xa = a + np.sqrt(-fa / ha) if flat_a and fa * ha < 0.0 else np.nan
+    xb = b - np.sqrt(-fb / hb) if flat_b and fb * hb < 0.0 else np.nan
+    if a < xa < b and a < xb < b:
+        x = xa if xa - a < b - xb else xb
+    elif a < xa < b:
+        x = xa
+    elif a < xb < b:
+        x = xb
     if not (a < x < b):
         x = _split(a, b)
     if fa > 0.0:          # orient so that f(a) < 0 < f(b)
@@ -229,23 +255,29 @@ def _roots_table(W, n, lo, hi, tangent_tol, root_step, crit_step):
         nn = 0
         a = lo
         fa = _horner(W, k, deg, a)
+        ha = 0.0
         for j in range(npts + 1):
-            b = W[P, j] if j < npts else hi
-            fb = _horner(W, k, deg, b)
+            if j < npts:            # a critical point: f''/2 there too, for the Taylor starts
+                b = W[P, j]
+                fb, _, hb = _horner3(W, k, deg, b)
+            else:
+                b = hi
+                fb = _horner(W, k, deg, b)
+                hb = 0.0
             if fa == 0.0:
                 if nn == 0 or W[NP, nn - 1] < a:
                     W[NP, nn] = a
                     nn += 1
             elif fb != 0.0 and (fa < 0.0) != (fb < 0.0):
                 W[NP, nn] = _safe_newton(W, k, deg, a, b, fa, fb, j > 0, j < npts,
-                                         root_step if k == 0 else crit_step)
+                                         root_step if k == 0 else crit_step, ha, hb)
                 nn += 1
             elif k == 0 and j < npts and abs(fb) <= tangent_tol * _horner_abs(W, k, deg, b):
                 # tangent (double) root at a critical point
                 if nn == 0 or W[NP, nn - 1] < b:
                     W[NP, nn] = b
                     nn += 1
-            a, fa = b, fb
+            a, fa, ha = b, fb, hb
         if fa == 0.0 and (nn == 0 or W[NP, nn - 1] < hi):
             W[NP, nn] = hi
             nn += 1
