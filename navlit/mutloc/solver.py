@@ -14,10 +14,12 @@ For each triple the generated octic (:mod:`navlit.mutloc._octic`) is solved for 
 in the range allowed by eq (3.25); γ₂ and γ₃ come from the two quadratics that contain γ₁ (both
 have leading coefficient ±1, so nothing is divided by a quantity that vanishes for markers side
 by side), the pairs that (nearly) satisfy the third equation are polished by Newton's method on
-all three equations — near-double roots of the octic (two solutions with almost the same γ₁)
-make two pairs almost equally good, so all close ones are tried and duplicates merged — and
-Arun's method gives ``R, t``. Every candidate is scored by
-eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
+all three equations (at least one step, which took the 2-1 p99 rotation error from 10^-14.0 to
+10^-14.2 rad; a pair that misses it by more than :data:`START_RES` belongs to a solution with a
+negative range and is not polished, except in the loose fallback) — near-double roots of the
+octic (two solutions with almost the same γ₁) make two pairs almost equally good, so all close
+ones are tried and duplicates merged — and Arun's method gives ``R, t``. Every candidate is
+scored by eq (3.7) over *all* markers, so with four markers (2-2, §3.3.5) the four triples' candidates
 compete and the fourth marker picks the root. With five or more markers the candidates of the
 essential-matrix form (3.30) (§3.3.6, :mod:`navlit.mutloc.essential`) join them.
 
@@ -234,6 +236,7 @@ DISC_CLAMP = 1e-6      # a quadratic's discriminant this far below 0 (relative) 
 NEWTON_ITERS = 40      # Newton's method on (3.12) converges linearly near a double solution
 TANGENT_TOL = 1e-4     # a critical point of the octic with |f| below this (relative) is tried as a double root
 BOUND_TOL = 1e-6       # |f| this small (relative) at a law-of-sines bound: also start Newton there
+START_RES = 1e-2       # a back-substitution missing the third equation by more than this (relative) is not polished
 LOOSE_TOL = 1e-7       # fallback: Newton residual accepted (relative) when no candidate passes at 1e-10
 OCTIC_ROOT_STEP = 1e-8   # the octic's roots only start Newton on (3.12) (_solve3): stop at steps below this (relative)
 OCTIC_CRIT_STEP = 3e-3   # critical points only bracket the next level (see navlit.mutloc.roots.CRIT_STEP)
@@ -301,9 +304,10 @@ def _quad_roots(a, b, c):
 @numba.njit(cache=True)
 def _solve3(e12, e23, e13, x0, x1, x2):
     """Newton's method on the three equations for the ranges from (x0, x1, x2); returns the
-    polished ranges and max |residual|. Stops when the step is at rounding level or the residual
-    no longer shrinks; gives up early from a wrong start. Near a double solution Newton converges
-    only linearly (halving the error per step), hence up to :data:`NEWTON_ITERS` steps."""
+    polished ranges and max |residual|. Takes at least one step (the back-substituted start is
+    accurate to the quadratics' rounding only), stops when the step is at rounding level or the
+    residual no longer shrinks; gives up early from a wrong start. Near a double solution Newton
+    converges only linearly (halving the error per step), hence up to :data:`NEWTON_ITERS` steps."""
     prev = np.inf
     for it in range(NEWTON_ITERS):
         f0 = _ev(e12, x0, x1)
@@ -311,7 +315,7 @@ def _solve3(e12, e23, e13, x0, x1, x2):
         f2 = _ev(e13, x0, x2)
         s = x0 * x0 + x1 * x1 + x2 * x2
         res = max(abs(f0), abs(f1), abs(f2))
-        if res <= 1e-15 * s or (it >= 2 and res > 1e-4 * s and res > 0.5 * prev) or (it >= 10 and res >= prev):
+        if (it >= 1 and res <= 1e-15 * s) or (it >= 2 and res > 1e-4 * s and res > 0.5 * prev) or (it >= 10 and res >= prev):
             break
         prev = res
         # Jacobian rows: d/dx0, d/dx1, d/dx2
@@ -459,6 +463,8 @@ def _triple_ranges(tmpl, ki, bi, kj, bj, kl, bl, use_filter, loose, out, W):
                 sc = x1 * x1 + g2 * g2 + g3 * g3
                 res = abs(_ev(e23, g2, g3))
                 if res > best and res > 1e-3 * sc:
+                    continue
+                if res > START_RES * sc and not loose:   # belongs to a solution with a negative range
                     continue
                 n = _polish_store(e12, e23, e13, x1, g2, g3, lb_ij, lb_l, out, n, tol)
     # a solution at the law-of-sines bound of a same-side pair (a right angle at the second
