@@ -47,9 +47,9 @@ used to give a pose 76° wrong with a near-zero residual).
 
 **One call.** :func:`solve` checks plain float arrays inside the compiled kernel
 (:func:`_solve_single_kernel`: shapes, finiteness, K, degeneracy) and falls back to the Python
-checks only to say what is wrong, so one call costs ~8–9 µs of CPU (2-1 or P3P; ~2.7 µs of it
-the solve, the rest three small numpy allocations, the call into compiled code and the
-candidate objects) instead of ~45 µs.
+checks only to say what is wrong, so one call costs ~6 µs of CPU (2-1 or P3P; ~2 µs of it the
+solve, the rest three small numpy allocations, the call into compiled code and the candidate
+objects) instead of ~45 µs (``book/results/mutloc/bench.json``).
 """
 
 from __future__ import annotations
