@@ -177,7 +177,7 @@ def benchmark(quick: bool = False) -> list[dict]:
     test success on FetchReach (1 cm) for HER vs ours (same seeds, same process, one worker with the
     reference sizes: 10 cycles × 2 episodes, 40 updates of 256 per cycle).
 
-    Timings: :func:`navlit.results.timer` (wall clock, the fastest of three repeats). Used by
+    Timings: :func:`navlit.results.timer` (wall clock, the median of at least three repeats, min–max beside it). Used by
     ``python -m navlit.bench gcrl`` (``book/results/gcrl/bench.json``, read in §6.5).
     """
     import torch
