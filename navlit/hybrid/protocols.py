@@ -21,7 +21,7 @@ The NavA3C+D1D2L rows (run :data:`NAV_RUNS`, the agent whose checkpoint Chapter 
 ``book/results/nav/checkpoints/stage5_n1000.pt``) come from Chapter 5's committed
 ``book/results/nav/{unseen,planning}.json``, which hold them on the same 100 unseen maps and
 episodes, or are evaluated here from ``nav_checkpoint``. Files: ``unseen.json`` and
-``planning.json`` with rows in Chapter 5's eval-row format (``/work/notes/nav_results_format.md``),
+``planning.json`` with rows in Chapter 5's eval-row format (:mod:`navlit.nav.protocols`, results format),
 plus ``targets.json`` (the issue's three targets, measured). With ``add=True`` only the named
 agents are evaluated and the other rows of the existing files are kept.
 

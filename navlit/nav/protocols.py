@@ -16,13 +16,25 @@ evaluation (§5.4.2, §5.5, §5.5.1) and the collection into ``book/results/nav/
   planning maps (§5.5.1, 100 episodes each; that run and the baselines), and writes
   ``stages.json``, ``unseen.json``, ``planning.json``, ``curves.json``, ``baselines.json`` and
   slim checkpoint copies ``checkpoints/<run>.pt`` (:func:`in_book` runs) with provenance (format:
-  ``notes/nav_results_format.md``). Evaluations are cached per checkpoint step count under
+  below). Evaluations are cached per checkpoint step count under
   ``run_root/_eval``, so collecting again only evaluates what changed; a run with no checkpoint
   left keeps its rows from the files already in ``out`` (copied verbatim, ``"carried_over"``).
 * :func:`evaluate_cli` — ``python -m navlit.experiments nav --evaluate``: any agent on any folder
   of DeepMind Lab entity layers.
 
 ``python -m navlit.experiments nav`` is the thin command line over these functions.
+
+Results format. Every evaluation row (``rows`` of ``stages.json``, ``unseen.json``,
+``planning.json``, ``baselines.json``) holds ``agent``, ``kind`` (``"trained"`` or
+``"baseline"``), ``run``, ``stage``, ``n_train_maps``, ``eval_set`` (``train_map``,
+``static_maps``, ``unseen``, ``planning``; ``planning_map`` with the latter), ``condition``
+(``apples``, ``random_textures``), ``env_steps`` / ``budget_steps`` of the run, ``episodes``,
+``seed``, ``mean`` / ``std`` / ``n`` of the §5.4.2 metrics (``reward``, ``goal_hits``,
+``latency_1_gt_1``, ``distance_inefficiency``; ``shortest_path_choice`` on the planning maps;
+a metric with no defined value is left out) and ``maps`` (the same per map). ``curves.json`` has
+``runs``: per run its spec (stage, maps, sizes, seed, config), ``budget_steps``, ``env_steps``,
+``episodes``, ``updates``, ``wall_s``, ``steps_per_s``, ``checkpoint`` and ``history`` (per
+training episode). Rows and runs copied from an earlier file carry ``"carried_over": true``.
 """
 
 from __future__ import annotations
@@ -255,7 +267,7 @@ def _load(path):
 
 
 def run_summary(spec: RunSpec, ck: dict | None, history: bool = True) -> dict:
-    """The run-list entry of curves.json (``notes/nav_results_format.md``) from a loaded checkpoint."""
+    """The run-list entry of curves.json (module docstring: results format) from a loaded checkpoint."""
     run = ck["run"] if ck else {"env_steps": 0, "episode": 0, "updates": 0, "wall_s": 0.0, "history": []}
     d = {"stage": spec.stage, "n_train_maps": spec.n_train_maps,
          "map_ids": list(spec.map_ids) if spec.map_ids is not None else None, "maze_size": spec.maze_size,
@@ -432,7 +444,7 @@ def collect(run_root=RUN_ROOT, out=None, *, full: bool = False, names=None, base
             seed: int = 0, progress: bool = False, echo: bool = True, reuse_stale: bool = False,
             ablation: bool = True) -> list[Path]:
     """Evaluate every run found under ``run_root`` (as far as it has trained) and the scripted
-    baselines, and write the results files of ``notes/nav_results_format.md`` into ``out``
+    baselines, and write the results files (module docstring: results format) into ``out``
     (default ``book/results/nav`` with ``full``, else ``_build/results/nav``). Returns the paths
     written. ``names`` restricts which runs are evaluated at their newest checkpoint; the others keep
     the checkpoint copy collected before (``run_root/_collected/<run>.pt``, evaluations cached), so
