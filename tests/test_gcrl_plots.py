@@ -238,3 +238,15 @@ def test_scaling_summary_compares_process_counts_at_the_same_length():
     assert (s["epoch_cpu_cycles"], s["epoch_cpu_s"]) == (30, 350.0)
     with pytest.raises(ValueError, match="no 1- and 2-process rows"):
         plots.scaling_summary(sc, "FetchReach")
+
+
+def test_bench_time_and_epochs_vs_her_read_the_bench():
+    bench = {"her_s_to_0p9": 62.0, "ours_s_to_0p9": 93.0, "her_s_to_0p9_seed1": 112.0,
+             "ours_s_to_0p9_seed1": 111.5, "her_s_to_0p9_seed2": None, "ours_s_to_0p9_seed2": 80.0,
+             "rows": [{"metric": "her_s_to_0p9", "epochs": 5}, {"metric": "ours_s_to_0p9", "epochs": 6},
+                      {"metric": "her_s_to_0p9_seed1", "epochs": 6}, {"metric": "ours_s_to_0p9_seed1", "epochs": 6}]}
+    assert plots.bench_time_vs_her(bench) == "50% longer (93 s against 62 s)"
+    assert plots.bench_time_vs_her(bench, "_seed1") == "about as long (112 s against 112 s)"
+    assert plots.bench_time_vs_her(bench, "_seed2") == "not comparable (a run did not reach 0.9)"
+    assert plots.bench_epochs_vs_her(bench) == "HER 5, ours 6"
+    assert plots.bench_epochs_vs_her(bench, "_seed1") == "both 6"

@@ -442,3 +442,23 @@ def plot_relabelling(ax, episode: dict, batch, *, dims=(0, 1)):
     ax.set_ylabel(f"achieved goal coordinate {j} (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(loc="best", fontsize=8)
+
+
+def bench_time_vs_her(bench: dict, seed_suffix: str = "") -> str:
+    """``bench.json`` in words: ours against HER, wall time of the training loop to 0.9 test
+    success on FetchReach for one seed (``seed_suffix`` "" for seed 0, "_seed1", ...)."""
+    her, ours = bench.get(f"her_s_to_0p9{seed_suffix}"), bench.get(f"ours_s_to_0p9{seed_suffix}")
+    if her is None or ours is None:
+        return "not comparable (a run did not reach 0.9)"
+    if abs(ours / her - 1) < 0.01:
+        return f"about as long ({ours:.0f} s against {her:.0f} s)"
+    word = "longer" if ours > her else "shorter"
+    return f"{abs(ours / her - 1):.0%} {word} ({ours:.0f} s against {her:.0f} s)"
+
+
+def bench_epochs_vs_her(bench: dict, seed_suffix: str = "") -> str:
+    """The epochs to 0.9 of HER and ours on one seed, from the rows of ``bench.json``."""
+    rows = {row["metric"]: row for row in bench["rows"]}
+    her = rows[f"her_s_to_0p9{seed_suffix}"]["epochs"]
+    ours = rows[f"ours_s_to_0p9{seed_suffix}"]["epochs"]
+    return f"both {her}" if her == ours else f"HER {her}, ours {ours}"
